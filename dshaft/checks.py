@@ -1,0 +1,66 @@
+"""Eager input checks: each error names the field, the value and the limit."""
+
+from __future__ import annotations
+
+import difflib
+
+import numpy as np
+
+from dshaft.errors import InputError
+
+
+def _values(value):
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{value!r} is not a number") from None
+    return arr
+
+
+def positive(name: str, value, unit: str = "") -> None:
+    arr = _values(value)
+    bad = ~(arr > 0) | ~np.isfinite(arr)
+    if np.any(bad):
+        shown = arr[bad].flat[0] if arr.ndim else float(arr)
+        raise InputError(f"{name}={shown!r} must be a finite number > 0{unit and ' ' + unit}")
+
+
+def non_negative(name: str, value, unit: str = "") -> None:
+    arr = _values(value)
+    bad = ~(arr >= 0) | ~np.isfinite(arr)
+    if np.any(bad):
+        shown = arr[bad].flat[0] if arr.ndim else float(arr)
+        raise InputError(f"{name}={shown!r} must be a finite number >= 0{unit and ' ' + unit}")
+
+
+def in_range(name, value, low, high, low_open=False, high_open=False) -> None:
+    arr = _values(value)
+    lo_ok = arr > low if low_open else arr >= low
+    hi_ok = arr < high if high_open else arr <= high
+    if not np.all(lo_ok & hi_ok):
+        lb = "(" if low_open else "["
+        rb = ")" if high_open else "]"
+        shown = arr[~(lo_ok & hi_ok)].flat[0] if arr.ndim else float(arr)
+        raise InputError(f"{name}={shown!r} must lie in {lb}{low}, {high}{rb}")
+
+
+def restitution(value, name: str = "restitution") -> None:
+    in_range(name, value, 0.0, 1.0, low_open=True)
+
+
+def choice(name: str, value, options) -> None:
+    if value not in options:
+        close = difflib.get_close_matches(str(value), [str(o) for o in options], n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise InputError(
+            f"{name}={value!r} is not one of {', '.join(map(repr, options))}{hint}"
+        )
+
+
+def unknown_keys(where: str, given, valid) -> None:
+    """Raise for the first key of ``given`` not in ``valid``, suggesting the closest."""
+    for key in given:
+        if key not in valid:
+            close = difflib.get_close_matches(key, list(valid), n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise InputError(f"unknown key {key!r} in {where}{hint}")

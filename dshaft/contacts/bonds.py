@@ -1,0 +1,105 @@
+"""Visco-elastic bonds with a tension cut-off and permanent breakage (seed 5.26-5.27).
+
+A bond acts in tension and compression, ``N = k_n eps + C v_approach``, while
+``eps >= -eps_max``. Once stretched beyond ``eps_max`` it breaks for good; a broken
+bond still pushes when its particles overlap (a closed crack carries compression)
+but never pulls. Tangential springs (``k_s``) with an optional Coulomb cap act on
+intact bonds and on closed cracks.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from dshaft.contacts.kinematics import (
+    dashpot_coefficient,
+    pair_geometry,
+    tangential_spring,
+)
+
+
+class BondOutput(NamedTuple):
+    force_i: jnp.ndarray  # (B, 3) on particle i; j gets the opposite
+    torque_i: jnp.ndarray | None  # (B, 3) on i
+    torque_j: jnp.ndarray | None  # (B, 3) on j
+    intact: jnp.ndarray  # (B,) bool after this step
+    shear: jnp.ndarray | None  # (B, 3)
+    dissipated: jnp.ndarray  # () J dissipated in this step
+    energy: jnp.ndarray  # () J stored elastic energy
+
+
+def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
+    """Forces of all bonds, (B, ...) arrays; see ``BondOutput``.
+
+    ``disp``/``vel``/``omega`` are (N, 3) (omega None without rotations), ``mass``
+    (N,), ``intact`` (B,) and ``shear`` (B, 3) or None.
+    """
+    i, j = config.bond_i, config.bond_j
+    dtype = disp.dtype
+    ref = jnp.asarray(config.bond_vector, dtype)
+    separation = ref + disp[j] - disp[i]
+    rest = jnp.linalg.norm(ref, axis=1)
+    radius = jnp.asarray(config.radius, dtype)
+    n_b = i.shape[0]
+    kn = jnp.broadcast_to(params["kn"], (n_b,))
+    ks = jnp.broadcast_to(params["ks"], (n_b,))
+    zeta = jnp.broadcast_to(params["damping"], (n_b,))
+    w_i = omega[i] if omega is not None else None
+    w_j = omega[j] if omega is not None else None
+    friction = params["friction"] if config.friction else None
+    eps_max = params["eps_max"] if config.breakage else None
+    shear_in = shear if shear is not None else jnp.zeros((n_b, 3), dtype)
+
+    def one(sep, r0, vi, vj, wi, wj, ri, rj, mi, mj, k, k_s, z, ok, s_old):
+        g = pair_geometry(sep, r0, vi, vj, wi, wj, ri, rj, mi, mj)
+        approach = -jnp.dot(g.v_rel, g.n)
+        c = dashpot_coefficient(z, g.reduced_mass, k)
+        normal = k * g.overlap + c * approach
+        if eps_max is not None:
+            ok = ok & (g.overlap >= -eps_max)
+        touching = g.overlap > 0
+        engaged = ok | touching
+        normal = jnp.where(engaged, normal, 0.0)
+        damp_work = jnp.where(engaged, c * approach**2 * dt, 0.0)
+        energy = jnp.where(engaged, 0.5 * k * g.overlap**2, 0.0)
+        f_i = -normal * g.n
+        out = [f_i, None, None, ok, None, damp_work, energy]
+        if config.shear:
+            f_t, s_new, slip, e_t = tangential_spring(
+                s_old, g, dt, k_s, normal, friction
+            )
+            f_t = jnp.where(engaged, f_t, 0.0)
+            s_new = jnp.where(engaged, s_new, 0.0)
+            out[0] = f_i + f_t
+            out[4] = s_new
+            out[5] = damp_work + jnp.where(engaged, slip, 0.0)
+            out[6] = energy + jnp.where(engaged, e_t, 0.0)
+            if wi is not None:
+                out[1] = jnp.cross(ri * g.n, f_t)
+                out[2] = jnp.cross(rj * g.n, f_t)
+        return tuple(out)
+
+    res = jax.vmap(one)(
+        separation,
+        rest,
+        vel[i],
+        vel[j],
+        w_i,
+        w_j,
+        radius[i],
+        radius[j],
+        mass[i],
+        mass[j],
+        kn,
+        ks,
+        zeta,
+        intact,
+        shear_in,
+    )
+    f_i, t_i, t_j, ok, s_new, damp, energy = res
+    return BondOutput(
+        f_i, t_i, t_j, ok, s_new if shear is not None else None, damp.sum(), energy.sum()
+    )

@@ -1,0 +1,60 @@
+"""The one time-loop driver: ``lax.scan`` with an observe hook and checkpointing.
+
+``rollout(step, observe, params, state, n_samples, sample_every, dt)`` runs
+``n_samples * sample_every`` steps and records ``observe(params, state)`` after each
+block of ``sample_every`` steps. Under ``jax.grad`` the block is split into
+``jax.checkpoint``-ed chunks of about sqrt(steps) so that memory grows like the square
+root of the number of steps rather than linearly (the classic two-level scheme of
+Griewank's checkpointing).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+
+
+def _repeat(step, params, state, dt, n: int):
+    """``n`` steps; chunks of ~sqrt(n), each rematerialised on the backward pass."""
+    if n == 0:
+        return state
+
+    def body(s, _):
+        return step(params, s, dt), None
+
+    if n <= 16:
+        return jax.lax.scan(body, state, None, length=n)[0]
+    chunk = int(math.isqrt(n))
+    n_chunks, rest = divmod(n, chunk)
+
+    @jax.checkpoint
+    def run_chunk(s, _):
+        return jax.lax.scan(body, s, None, length=chunk)[0], None
+
+    state = jax.lax.scan(run_chunk, state, None, length=n_chunks)[0]
+    if rest:
+        state = jax.lax.scan(body, state, None, length=rest)[0]
+    return state
+
+
+def rollout(step, observe, params, state, n_samples: int, sample_every: int, dt):
+    """(final state, stacked observations with leading axis n_samples)."""
+
+    @jax.checkpoint
+    def sample(s, _):
+        s = _repeat(step, params, s, dt, sample_every)
+        return s, observe(params, s)
+
+    return jax.lax.scan(sample, state, None, length=n_samples)
+
+
+@functools.lru_cache(maxsize=128)
+def compiled_rollout(step, observe, n_samples: int, sample_every: int):
+    """A jitted rollout for fixed sizes; ``step``/``observe`` must be cached callables."""
+
+    def run(params, state, dt):
+        return rollout(step, observe, params, state, n_samples, sample_every, dt)
+
+    return jax.jit(run)
