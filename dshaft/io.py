@@ -1,0 +1,217 @@
+"""HDF5 results (h5py) and TOML scene files.
+
+A result file holds:
+
+- ``/times`` (n_samples,) s;
+- ``/receivers/<quantity>`` (n_samples, n_receivers, 3) with attribute ``nodes`` and
+  ``unit``; quantities position (m), velocity (m/s), acceleration (m/s^2), force (N);
+- ``/energy/<term>`` (n_samples,) J;
+- ``/probes/<field>`` (n_samples, n_probes) for thermal runs (temperature in degC,
+  hydration dimensionless), with ``/probes/points`` (n_probes, 3) m;
+- ``/final/position`` (N, 3) m and ``/final/velocity`` (N, 3) m/s (mechanics);
+  ``/final/temperature`` (N,) degC (thermal);
+- root attributes: ``builder``, ``builder_args`` (JSON), ``dt`` (s), ``critical_dt``,
+  ``interrupted``, ``dshaft_version``, and ``summary`` (JSON); group ``/params``
+  holds each scalar or array parameter, with the SI unit as attribute.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from dshaft.errors import InputError
+
+UNITS = {
+    "position": "m",
+    "velocity": "m/s",
+    "acceleration": "m/s^2",
+    "force": "N",
+    "temperature": "degC",
+    "hydration": "1",
+}
+PARAM_UNITS = {
+    "mass": "kg", "kn": "N/m", "ks": "N/m", "damping": "1", "friction": "1",
+    "eps_max": "m", "gravity": "m/s^2", "youngs": "Pa", "poisson": "1",
+}
+
+
+def _np(x):
+    from dshaft.timestep import concrete
+
+    v = concrete(x)
+    return np.asarray(v if v is not None else x)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.generic, np.ndarray)) or hasattr(obj, "shape"):
+        arr = _np(obj)
+        return arr.tolist()
+    return obj
+
+
+def _write_params(group, params, prefix=""):
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            _write_params(group, value, prefix=f"{name}.")
+        elif isinstance(value, (list, tuple)):
+            for k, item in enumerate(value):
+                if isinstance(item, dict):
+                    _write_params(group, item, prefix=f"{name}[{k}].")
+        else:
+            try:
+                arr = _np(value)
+            except Exception:
+                continue
+            if arr.dtype.kind not in "fiub":
+                continue
+            ds = group.create_dataset(name, data=arr)
+            ds.attrs["unit"] = PARAM_UNITS.get(key, "")
+
+
+def save_result(result, path) -> None:
+    """Write a ``dshaft.Result`` to HDF5 (layout in the module docstring)."""
+    import h5py
+
+    from dshaft import __version__
+
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    config = result.scene.config
+    with h5py.File(path, "w") as f:
+        f.create_dataset("times", data=_np(result.times)).attrs["unit"] = "s"
+        rec = f.create_group("receivers")
+        for q, values in result.receivers.items():
+            ds = rec.create_dataset(q, data=_np(values))
+            ds.attrs["unit"] = UNITS.get(q, "")
+            ds.attrs["nodes"] = np.asarray(result.receiver_nodes.get(q, []), np.int64)
+        en = f.create_group("energy")
+        for k, values in result.energy.items():
+            en.create_dataset(k, data=_np(values)).attrs["unit"] = "J"
+        if result.probes:
+            pr = f.create_group("probes")
+            for k, values in result.probes.items():
+                ds = pr.create_dataset(k, data=_np(values))
+                ds.attrs["unit"] = "m" if k == "points" else UNITS.get(k, "")
+        fin = f.create_group("final")
+        for name in ("position", "velocity", "temperature", "hydration"):
+            value = getattr(result.final, name, None)
+            if value is not None:
+                fin.create_dataset(name, data=_np(value)).attrs["unit"] = UNITS.get(name, "")
+        _write_params(f.create_group("params"), result.scene.params)
+        f.attrs["builder"] = config.builder
+        f.attrs["builder_args"] = json.dumps(dict(config.builder_args))
+        f.attrs["dt"] = float(result.dt)
+        f.attrs["critical_dt"] = float(result.critical_dt)
+        f.attrs["interrupted"] = bool(result.interrupted)
+        f.attrs["dshaft_version"] = __version__
+        f.attrs["summary"] = json.dumps(_jsonable(result.summary))
+
+
+class LoadedResult:
+    """A result read back from HDF5: the same field names as ``dshaft.Result``."""
+
+    def __init__(self, **fields):
+        self.__dict__.update(fields)
+
+    def __repr__(self):
+        return f"LoadedResult({self.builder}, {len(self.times)} samples)"
+
+
+def load(path) -> LoadedResult:
+    """Read a file written by ``Result.save``; a missing or foreign file raises."""
+    import h5py
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"result file {str(path)!r} does not exist")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"{str(path)!r} is not a readable HDF5 file ({exc})") from None
+    with f:
+        if "times" not in f or "builder" not in f.attrs:
+            raise InputError(f"{str(path)!r} is not a dshaft result file (no /times)")
+        groups = {}
+        for g in ("receivers", "energy", "probes", "final", "params"):
+            groups[g] = {k: np.asarray(v) for k, v in f[g].items()} if g in f else {}
+        nodes = {k: list(f["receivers"][k].attrs["nodes"]) for k in groups["receivers"]}
+        final = LoadedResult(**groups["final"])
+        return LoadedResult(
+            times=np.asarray(f["times"]),
+            receivers=groups["receivers"],
+            receiver_nodes=nodes,
+            energy=groups["energy"],
+            probes=groups["probes"],
+            final=final,
+            params=groups["params"],
+            builder=str(f.attrs["builder"]),
+            builder_args=json.loads(f.attrs["builder_args"]),
+            dt=float(f.attrs["dt"]),
+            critical_dt=float(f.attrs["critical_dt"]),
+            interrupted=bool(f.attrs["interrupted"]),
+            summary=json.loads(f.attrs["summary"]),
+            version=str(f.attrs["dshaft_version"]),
+        )
+
+
+# --- TOML scenes -----------------------------------------------------------------
+
+RUN_KEYS = ("duration", "n_steps", "dt", "receivers", "sample_every", "probes", "safety")
+
+
+def read_scene_file(path):
+    """(scene, run kwargs) from a TOML file with [scene] builder = ... and [run]."""
+    path = Path(path)
+    if not path.exists():
+        raise InputError(f"scene file {str(path)!r} does not exist")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{str(path)!r} is not valid TOML: {exc}") from None
+    return scene_from_dict(doc, where=str(path))
+
+
+def scene_from_dict(doc: dict, where: str = "scene file"):
+    import inspect
+
+    from dshaft import checks, scenes
+
+    checks.unknown_keys(f"{where} (top level)", doc, ["scene", "run"])
+    if "scene" not in doc or "builder" not in doc["scene"]:
+        raise InputError(f"{where}: needs a [scene] table with builder = \"...\"")
+    spec = dict(doc["scene"])
+    name = spec.pop("builder")
+    builders = list(scenes.__all__)
+    checks.choice(f"{where}: [scene] builder", name, builders)
+    fn = getattr(scenes, name)
+    valid = [p for p in inspect.signature(fn).parameters]
+    checks.unknown_keys(f"{where}: [scene] for {name}", spec, valid)
+    spec = _build_nested(name, spec)
+    try:
+        scene = fn(**spec)
+    except TypeError as exc:
+        raise InputError(f"{where}: [scene] {exc}") from None
+    run = dict(doc.get("run", {}))
+    checks.unknown_keys(f"{where}: [run]", run, RUN_KEYS)
+    return scene, run
+
+
+def _build_nested(builder: str, spec: dict) -> dict:
+    """Tables inside [scene] (e.g. [scene.mix], [scene.soil]) become their objects."""
+    if builder == "drilled_shaft":
+        from dshaft import thermal
+
+        for key, cls in (("mix", "Mix"), ("soil", "Soil")):
+            if isinstance(spec.get(key), dict):
+                spec[key] = thermal.from_table(cls, spec[key], where=f"[scene.{key}]")
+    return spec

@@ -1,0 +1,106 @@
+"""``dshaft validate``: every physical law against an independent reference.
+
+A *producer* is a function ``producer(fast: bool, plots: Path | None) -> list[dict]``
+returning cases made by ``make_case``. Producers come from this package's core
+(``dshaft.validation_cases``), the thermal model (``dshaft.thermal.validation``)
+and, when installed, ``calibration.validation``; each exports ``PRODUCERS``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+FIELDS = ("name", "value", "reference", "unit", "rel_error", "tolerance", "passed")
+
+
+def make_case(name: str, value: float, reference: float, unit: str, tolerance: float,
+              rel_error: float | None = None, passed: bool | None = None,
+              note: str = "") -> dict:
+    """One validation case. ``rel_error`` defaults to |value - ref| / |ref|;
+    ``passed`` defaults to rel_error <= tolerance (a ratio case passes its own test)."""
+    value = float(value)
+    reference = float(reference)
+    if rel_error is None:
+        rel_error = abs(value - reference) / abs(reference) if reference else abs(value)
+    rel_error = float(rel_error)
+    if passed is None:
+        passed = math.isfinite(rel_error) and rel_error <= tolerance
+    return {
+        "name": name,
+        "value": value,
+        "reference": reference,
+        "unit": unit,
+        "rel_error": rel_error,
+        "tolerance": float(tolerance),
+        "passed": bool(passed),
+        "note": note,
+    }
+
+
+def producers():
+    from dshaft import validation_cases
+
+    found = list(validation_cases.PRODUCERS)
+    try:
+        from dshaft.thermal import validation as thermal_validation
+
+        found += list(thermal_validation.PRODUCERS)
+    except ImportError:
+        pass
+    try:
+        from calibration import validation as calibration_validation
+    except ImportError:
+        calibration_validation = None
+    if calibration_validation is not None:
+        found += list(calibration_validation.PRODUCERS)
+    return found
+
+
+def run_cases(fast: bool = False, plots=None, only=None) -> list[dict]:
+    plots = Path(plots) if plots else None
+    if plots:
+        plots.mkdir(parents=True, exist_ok=True)
+    cases = []
+    for producer in producers():
+        names = getattr(producer, "case_names", None)
+        if only and names and not any(n.startswith(o) for n in names for o in only):
+            continue
+        cases.extend(producer(fast, plots))
+    if only:
+        cases = [c for c in cases if any(c["name"].startswith(o) for o in only)]
+    return cases
+
+
+def _table(cases) -> str:
+    lines = [f"{'case':32s} {'value':>14s} {'reference':>14s} {'unit':8s} "
+             f"{'rel_error':>10s} {'tol':>9s}  result"]
+    for c in cases:
+        lines.append(
+            f"{c['name']:32s} {c['value']:14.6g} {c['reference']:14.6g} {c['unit']:8s} "
+            f"{c['rel_error']:10.3g} {c['tolerance']:9.3g}  "
+            f"{'pass' if c['passed'] else 'FAIL'}"
+        )
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    import jax
+
+    start = time.perf_counter()
+    cases = run_cases(fast=args.fast, plots=args.plots, only=args.only)
+    dtype = "float64" if jax.config.jax_enable_x64 else "float32"
+    if args.json:
+        print(json.dumps([{k: c[k] for k in FIELDS} for c in cases], indent=1))
+    else:
+        print(f"dshaft validate ({dtype}, {'fast' if args.fast else 'full'}): "
+              f"{len(cases)} cases")
+        print(_table(cases))
+        n_fail = sum(not c["passed"] for c in cases)
+        print(f"{len(cases) - n_fail} passed, {n_fail} failed "
+              f"in {time.perf_counter() - start:.1f} s")
+    sys.stdout.flush()
+    return 0 if all(c["passed"] for c in cases) else 1
