@@ -7,6 +7,7 @@ Public names: ``scenes`` (builders), ``run``, ``relax``, ``load``, ``thermal``,
 from dshaft import scenes
 from dshaft.errors import InputError, SimulationError, StabilityError
 from dshaft.scene import Scene
+from dshaft.relaxation import Relaxed, relax
 from dshaft.simulate import Result, run
 
 __version__ = "0.1.0"
@@ -14,10 +15,6 @@ __version__ = "0.1.0"
 
 def __getattr__(name):
     # Heavier pieces load on first use.
-    if name == "relax":
-        from dshaft.relax import relax
-
-        return relax
     if name == "load":
         from dshaft.io import load
 
@@ -30,6 +27,6 @@ def __getattr__(name):
 
 
 __all__ = [
-    "scenes", "run", "relax", "load", "thermal", "Scene", "Result",
+    "scenes", "run", "relax", "load", "thermal", "Scene", "Result", "Relaxed",
     "InputError", "SimulationError", "StabilityError",
 ]

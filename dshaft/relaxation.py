@@ -1,0 +1,180 @@
+"""Dynamic relaxation (DR): the static equilibrium of a scene by damped dynamics.
+
+Methods (all converge on the out-of-balance force ratio
+``||R_free|| / ||F_applied,free||``, R the resultant force on each free node,
+F_applied the gravity and load forces, not on a fixed iteration count):
+
+- ``"viscous"``: the scene's own dynamics with its contact dashpots (the seed's
+  "normal DR procedure with damping", e.g. restitution 0.2, Fig. 5.8). Pass
+  ``restitution=`` to override the damping of every contact for the relaxation.
+- ``"adaptive"``: Underwood's adaptive DR (Underwood 1983, "Dynamic relaxation",
+  in Computational Methods for Transient Analysis). A global mass-proportional
+  damping ``c = 2 omega_1`` is updated every iteration from the Rayleigh quotient
+  of the displacement from the start, ``omega_1^2 ~ x.(R_0 - R(x)) / x.M x`` (exact
+  for a linear system, where R_0 - R(x) = K x), so the slowest mode is always
+  close to critically damped. Iterations scale like omega_max/omega_1 instead of
+  (omega_max/omega_1)^2 for fixed viscous damping. This is our reading of the seed's
+  "adaptive equilibrium DR".
+- ``"local"``: Cundall's local damping ``F_d = -gamma |R| sign(v)`` (PFC's default),
+  with ``sign`` replaced by ``tanh(v / v_s)`` so that gradients stay finite.
+
+The update is the damped central difference
+``v+ = ((2 - c h) v- + 2 h R / m) / (2 + c h)``, ``x+ = x + h v+``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dshaft import checks, integrate, timestep
+from dshaft.contacts.kinematics import damping_ratio_from_restitution
+from dshaft.errors import InputError
+from dshaft.scene import Scene, position
+from dshaft.simulate import prepare, working_dtype
+
+METHODS = ("viscous", "adaptive", "local")
+
+
+@dataclasses.dataclass
+class Relaxed:
+    """Result of ``dshaft.relax``.
+
+    position: (N, 3) m at equilibrium. iterations: steps taken. residual: final
+    out-of-balance force ratio. history: (iterations,) residual per iteration.
+    converged: residual <= tol. dt: pseudo time step, s. state: the final state.
+    """
+
+    position: np.ndarray
+    iterations: int
+    residual: float
+    history: np.ndarray
+    converged: bool
+    method: str
+    dt: float
+    state: object
+
+
+def _applied(config, params, dtype):
+    """Gravity and constant/pulse loads at t = 0 on every node, (N, 3)."""
+    mass = integrate.masses(config, params)
+    force = integrate.load_forces(config, params, jnp.zeros((), dtype), dtype)
+    if config.gravity:
+        force = force.at[:, 2].add(-mass * params["gravity"])
+    return force
+
+
+@functools.lru_cache(maxsize=32)
+def _solver(config, method: str, max_iterations: int, gamma: float):
+    free = ~np.asarray(integrate.driven_mask(config))
+
+    def solve(params, state, dt, tol):
+        dtype = state.displacement.dtype
+        mass = integrate.masses(config, params)[:, None]
+        fmask = jnp.asarray(free)[:, None]
+        applied = jnp.where(fmask, _applied(config, params, dtype), 0.0)
+        ref = jnp.linalg.norm(applied)
+        r0 = jnp.where(fmask, state.force, 0.0)
+        ref = jnp.where(ref > 0, ref, jnp.linalg.norm(r0))
+        ref = jnp.where(ref > 0, ref, 1.0)
+        disp0 = state.displacement
+        history = jnp.full((max_iterations,), jnp.nan, dtype)
+        v_scale = jnp.maximum(jnp.max(jnp.abs(r0 / mass)) * dt, 1e-30)
+
+        def residual(s):
+            return jnp.linalg.norm(jnp.where(fmask, s.force, 0.0)) / ref
+
+        def body(carry):
+            k, s, v, hist = carry
+            r = jnp.where(fmask, s.force, 0.0)
+            if method == "adaptive":
+                x = jnp.where(fmask, s.displacement - disp0, 0.0)
+                num = jnp.sum(x * (r0 - r))
+                den = jnp.sum(mass * x * x)
+                omega2 = jnp.where(den > 0, jnp.maximum(num, 0.0) / jnp.where(den > 0, den, 1.0), 0.0)
+                c = 2.0 * jnp.sqrt(omega2)
+                v_new = ((2.0 - c * dt) * v + 2.0 * dt * r / mass) / (2.0 + c * dt)
+            elif method == "local":
+                damp = gamma * jnp.abs(r) * jnp.tanh(v / v_scale)
+                v_new = v + dt * (r - damp) / mass
+            else:
+                v_new = v + dt * r / mass
+            v_new = jnp.where(fmask, v_new, 0.0)
+            disp = s.displacement + dt * v_new
+            f = integrate.compute_forces(
+                config, params, disp, v_new, s.angular_velocity, s, dt
+            )
+            s = s._replace(
+                displacement=disp,
+                velocity=v_new,
+                force=f.force + integrate.load_forces(config, params, jnp.zeros((), dtype), dtype),
+                bond_intact=f.bond_intact,
+                bond_shear=f.bond_shear,
+                contacts=f.contacts,
+                elastic=f.elastic,
+            )
+            hist = hist.at[k].set(residual(s))
+            return k + 1, s, v_new, hist
+
+        def cond(carry):
+            k, s, _, hist = carry
+            last = jnp.where(k > 0, hist[jnp.maximum(k - 1, 0)], jnp.inf)
+            return (k < max_iterations) & (last > tol) & ((k == 0) | jnp.isfinite(last))
+
+        v0 = jnp.zeros_like(state.velocity)
+        k, s, _, hist = jax.lax.while_loop(cond, body, (0, state, v0, history))
+        return k, s, hist, residual(s)
+
+    return jax.jit(solve)
+
+
+def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
+          max_iterations: int = 200_000, dt=None, restitution=None,
+          gamma: float = 0.8, safety: float = 0.9) -> Relaxed:
+    """Relax ``scene`` to static equilibrium; see the module docstring for methods.
+
+    ``tol``: target out-of-balance force ratio. ``dt``: pseudo time step (default
+    ``safety`` x the critical step). ``restitution`` (viscous only) overrides the
+    contact damping. ``gamma``: local damping factor (0 < gamma < 1).
+    Rotations are held fixed during relaxation.
+    """
+    checks.choice("method", method, METHODS)
+    checks.positive("tol", tol)
+    if int(max_iterations) != max_iterations or max_iterations < 1:
+        raise InputError(f"max_iterations={max_iterations!r} must be a positive integer")
+    if getattr(scene.config, "kind", "mechanics") != "mechanics":
+        raise InputError("dshaft.relax works on mechanics scenes only")
+    if restitution is not None:
+        if method != "viscous":
+            raise InputError("restitution= applies to method='viscous' only")
+        checks.restitution(restitution)
+        zeta = float(damping_ratio_from_restitution(np.float64(restitution)))
+        scene = scene.with_params(damping=zeta)
+    if method == "local":
+        checks.in_range("gamma", gamma, 0.0, 1.0, low_open=True, high_open=True)
+    if dt is None and method == "local":
+        # Local damping can add up to gamma |R| to the force: shrink the step so
+        # that the effective stiffness (1 + gamma) K stays inside the limit.
+        safety = safety / np.sqrt(1.0 + gamma)
+    dt_used, _ = timestep.choose_time_step(scene.config, scene.params, dt, safety)
+    dtype = working_dtype()
+    params, state = prepare(scene, dtype)
+    solve = _solver(scene.config, method, int(max_iterations), float(gamma))
+    k, final, hist, res = solve(params, state, jnp.asarray(dt_used, dtype),
+                                jnp.asarray(tol, dtype))
+    k = int(k)
+    res = float(res)
+    return Relaxed(
+        position=np.asarray(position(scene.config, final)),
+        iterations=k,
+        residual=res,
+        history=np.asarray(hist[:k]),
+        converged=bool(res <= tol),
+        method=method,
+        dt=dt_used,
+        state=final,
+    )
