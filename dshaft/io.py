@@ -27,6 +27,7 @@ from dshaft.errors import InputError
 
 UNITS = {
     "position": "m",
+    "displacement": "m",
     "velocity": "m/s",
     "acceleration": "m/s^2",
     "force": "N",

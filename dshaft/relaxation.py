@@ -47,6 +47,8 @@ class Relaxed:
     position: (N, 3) m at equilibrium. iterations: steps taken. residual: final
     out-of-balance force ratio. history: (iterations,) residual per iteration.
     converged: residual <= tol. dt: pseudo time step, s. state: the final state.
+    track: (iterations, n_track, 3) positions of the ``track`` nodes per iteration
+    (None unless asked for).
     """
 
     position: np.ndarray
@@ -57,6 +59,7 @@ class Relaxed:
     method: str
     dt: float
     state: object
+    track: np.ndarray | None = None
 
 
 def _applied(config, params, dtype):
@@ -69,7 +72,7 @@ def _applied(config, params, dtype):
 
 
 @functools.lru_cache(maxsize=32)
-def _solver(config, method: str, max_iterations: int, gamma: float):
+def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple):
     free = ~np.asarray(integrate.driven_mask(config))
 
     def solve(params, state, dt, tol):
@@ -83,13 +86,15 @@ def _solver(config, method: str, max_iterations: int, gamma: float):
         ref = jnp.where(ref > 0, ref, 1.0)
         disp0 = state.displacement
         history = jnp.full((max_iterations,), jnp.nan, dtype)
+        tracked = jnp.zeros((max_iterations if track else 0, len(track), 3), dtype)
+        track_idx = np.asarray(track, np.int32)
         v_scale = jnp.maximum(jnp.max(jnp.abs(r0 / mass)) * dt, 1e-30)
 
         def residual(s):
             return jnp.linalg.norm(jnp.where(fmask, s.force, 0.0)) / ref
 
         def body(carry):
-            k, s, v, hist = carry
+            k, s, v, hist, tr = carry
             r = jnp.where(fmask, s.force, 0.0)
             if method == "adaptive":
                 x = jnp.where(fmask, s.displacement - disp0, 0.0)
@@ -118,28 +123,33 @@ def _solver(config, method: str, max_iterations: int, gamma: float):
                 elastic=f.elastic,
             )
             hist = hist.at[k].set(residual(s))
-            return k + 1, s, v_new, hist
+            if track:
+                tr = tr.at[k].set(position(config, s)[track_idx])
+            return k + 1, s, v_new, hist, tr
 
         def cond(carry):
-            k, s, _, hist = carry
+            k, s, _, hist, _ = carry
             last = jnp.where(k > 0, hist[jnp.maximum(k - 1, 0)], jnp.inf)
             return (k < max_iterations) & (last > tol) & ((k == 0) | jnp.isfinite(last))
 
         v0 = jnp.zeros_like(state.velocity)
-        k, s, _, hist = jax.lax.while_loop(cond, body, (0, state, v0, history))
-        return k, s, hist, residual(s)
+        k, s, _, hist, tr = jax.lax.while_loop(
+            cond, body, (0, state, v0, history, tracked)
+        )
+        return k, s, hist, residual(s), tr
 
     return jax.jit(solve)
 
 
 def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
           max_iterations: int = 200_000, dt=None, restitution=None,
-          gamma: float = 0.8, safety: float = 0.9) -> Relaxed:
+          gamma: float = 0.8, safety: float = 0.9, track=None) -> Relaxed:
     """Relax ``scene`` to static equilibrium; see the module docstring for methods.
 
     ``tol``: target out-of-balance force ratio. ``dt``: pseudo time step (default
     ``safety`` x the critical step). ``restitution`` (viscous only) overrides the
-    contact damping. ``gamma``: local damping factor (0 < gamma < 1).
+    contact damping. ``gamma``: local damping factor (0 < gamma < 1). ``track``:
+    node indices whose positions are recorded every iteration (for plots).
     Rotations are held fixed during relaxation.
     """
     checks.choice("method", method, METHODS)
@@ -163,8 +173,10 @@ def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
     dt_used, _ = timestep.choose_time_step(scene.config, scene.params, dt, safety)
     dtype = working_dtype()
     params, state = prepare(scene, dtype)
-    solve = _solver(scene.config, method, int(max_iterations), float(gamma))
-    k, final, hist, res = solve(params, state, jnp.asarray(dt_used, dtype),
+    n = scene.config.n_particles
+    track = tuple(int(i) % n for i in np.atleast_1d(track)) if track is not None else ()
+    solve = _solver(scene.config, method, int(max_iterations), float(gamma), track)
+    k, final, hist, res, tr = solve(params, state, jnp.asarray(dt_used, dtype),
                                 jnp.asarray(tol, dtype))
     k = int(k)
     res = float(res)
@@ -177,4 +189,5 @@ def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
         method=method,
         dt=dt_used,
         state=final,
+        track=np.asarray(tr[:k]) if track else None,
     )

@@ -79,6 +79,9 @@ class Load(StaticArrays):
     nodes: np.ndarray
     direction: np.ndarray
 
+    def __post_init__(self):
+        object.__setattr__(self, "nodes", np.asarray(self.nodes, np.int32))
+
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class MechConfig(StaticArrays):
@@ -123,6 +126,11 @@ class MechConfig(StaticArrays):
     lattice_spacing: float = 0.0
     orientation: str = ""
     kind: str = "mechanics"
+
+    def __post_init__(self):
+        # int32 indices work the same with and without jax_enable_x64.
+        for name in ("bond_i", "bond_j"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), np.int32))
 
     @property
     def n_particles(self) -> int:

@@ -28,8 +28,8 @@ from dshaft.scene import MechState, Scene, position
 
 # Default fraction of the critical time step; chosen from the dt sweeps in
 # ``dshaft bench`` (run time against error), see README.
-DEFAULT_SAFETY = 0.5
-RECEIVER_QUANTITIES = ("position", "velocity", "acceleration", "force")
+DEFAULT_SAFETY = 0.1
+RECEIVER_QUANTITIES = ("position", "displacement", "velocity", "acceleration", "force")
 
 
 @dataclasses.dataclass
@@ -105,9 +105,11 @@ def observer(config, receivers: tuple):
     def observe(params, state):
         rec = {}
         for quantity, nodes in receivers:
-            idx = np.asarray(nodes, np.int64)
+            idx = np.asarray(nodes, np.int32)
             if quantity == "position":
                 rec[quantity] = position(config, state)[idx]
+            elif quantity == "displacement":
+                rec[quantity] = state.displacement[idx]
             elif quantity == "velocity":
                 rec[quantity] = state.velocity[idx]
             elif quantity == "force":
@@ -223,7 +225,9 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, receivers=None,
 
     Mechanics: ``duration`` (s) or ``n_steps``; ``dt`` (s) or None for
     ``safety`` x the critical step; ``receivers`` {quantity: node indices} with
-    quantity in position/velocity/acceleration/force; ``sample_every`` in steps.
+    quantity in position/displacement/velocity/acceleration/force (displacement
+    from the reference lattice keeps full precision in float32, absolute position
+    does not); ``sample_every`` in steps.
     Thermal scenes take ``probes`` and ``sample_every`` in seconds (see
     ``dshaft.thermal``). ``output``: an HDF5 path written at the end, and also when
     the run is interrupted or fails, with what was recorded so far.

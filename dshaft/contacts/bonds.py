@@ -40,7 +40,7 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
     i, j = config.bond_i, config.bond_j
     dtype = disp.dtype
     ref = jnp.asarray(config.bond_vector, dtype)
-    separation = ref + disp[j] - disp[i]
+    du = disp[j] - disp[i]
     rest = jnp.linalg.norm(ref, axis=1)
     radius = jnp.asarray(config.radius, dtype)
     n_b = i.shape[0]
@@ -53,8 +53,12 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
     eps_max = params["eps_max"] if config.breakage else None
     shear_in = shear if shear is not None else jnp.zeros((n_b, 3), dtype)
 
-    def one(sep, r0, vi, vj, wi, wj, ri, rj, mi, mj, k, k_s, z, ok, s_old):
-        g = pair_geometry(sep, r0, vi, vj, wi, wj, ri, rj, mi, mj)
+    def one(e0, d, r0, vi, vj, wi, wj, ri, rj, mi, mj, k, k_s, z, ok, s_old):
+        g = pair_geometry(e0 + d, r0, vi, vj, wi, wj, ri, rj, mi, mj)
+        # The stretch from the relative displacement alone: no cancellation of
+        # |e0 + d| - |e0| in float32 (displacements are tiny next to d).
+        dist = r0 - g.overlap
+        g = g._replace(overlap=-(2.0 * jnp.dot(e0, d) + jnp.dot(d, d)) / (dist + r0))
         approach = -jnp.dot(g.v_rel, g.n)
         c = dashpot_coefficient(z, g.reduced_mass, k)
         normal = k * g.overlap + c * approach
@@ -83,7 +87,8 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
         return tuple(out)
 
     res = jax.vmap(one)(
-        separation,
+        ref,
+        du,
         rest,
         vel[i],
         vel[j],

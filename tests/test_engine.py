@@ -1,0 +1,211 @@
+"""The mechanics step and dshaft.run: oracles, invariants, gradients, compilation."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dshaft
+from dshaft import simulate, timestep
+from dshaft.errors import InputError, StabilityError
+from dshaft.validation_cases import chain_exact_velocity
+
+
+def test_chain_critical_step_matches_sqrt_m_over_k():
+    # A fixed-free chain's highest frequency tends to 2 sqrt(k/m): h_crit -> sqrt(m/k).
+    scene = dshaft.scenes.ball_chain(n_balls=200, kn=4000.0, mass=1.5708, restitution=1.0)
+    h = timestep.critical_time_step(scene.config, scene.params)
+    exact_omega = 2 * np.sqrt(4000.0 / 1.5708) * np.cos(np.pi / (2 * 199 + 1))
+    assert h == pytest.approx(2 / exact_omega / 1.02, rel=2e-3)
+    assert h == pytest.approx(np.sqrt(1.5708 / 4000.0), rel=0.03)
+
+
+def test_critical_step_of_fcc_block_against_dense_eigenvalues():
+    scene = dshaft.scenes.fcc_block(cells=(2, 2, 2), spacing=0.1, kn=1e6, ks=3e5,
+                                    fixed="none", rotations=False)
+    cfg = scene.config
+    n = cfg.n_particles
+    k = np.zeros((3 * n, 3 * n))
+    for i, j, v in zip(cfg.bond_i, cfg.bond_j, cfg.bond_vector):
+        e = v / np.linalg.norm(v)
+        block = 1e6 * np.outer(e, e) + 3e5 * (np.eye(3) - np.outer(e, e))
+        for a, b, s in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
+            k[3 * a:3 * a + 3, 3 * b:3 * b + 3] += s * block
+    omega = np.sqrt(np.linalg.eigvalsh(k / float(scene.params["mass"])).max())
+    assert timestep.omega_max(cfg, scene.params) == pytest.approx(1.02 * omega, rel=1e-3)
+
+
+def test_undamped_chain_matches_exact_discrete_solution():
+    n = 30
+    scene = dshaft.scenes.ball_chain(n_balls=n, restitution=1.0)
+    nodes = [1, 10, 29]
+    coarse = dshaft.run(scene, duration=1.0, receivers={"velocity": nodes})
+    fine = dshaft.run(scene, duration=1.0, dt=coarse.dt / 4,
+                      receivers={"velocity": nodes}, sample_every=4)
+    errors = []
+    for r in (coarse, fine):
+        exact = chain_exact_velocity(n, 4000.0, 1.5708, 1.0, np.asarray(r.times), nodes)
+        sim = np.asarray(r.receivers["velocity"])[:, :, 2]
+        errors.append(np.linalg.norm(sim - exact) / np.linalg.norm(exact))
+    assert errors[1] < 0.02
+    assert errors[0] / errors[1] == pytest.approx(16.0, rel=0.1)  # second order
+
+
+def test_stack_conserves_energy_and_momentum_free_block():
+    stack = dshaft.run(dshaft.scenes.ball_stack(), duration=10.0)
+    total = np.asarray(stack.energy["total"])
+    assert np.max(np.abs(total - total[0])) / total[0] < 1e-3
+    assert float(stack.energy["gravitational"][0]) == pytest.approx(554.74, abs=0.01)
+    # A free bonded block with random velocities keeps its momentum to round-off.
+    block = dshaft.scenes.fcc_block(cells=(2, 2, 2), spacing=0.1, kn=1e6, ks=2e5,
+                                    fixed="none")
+    rng = np.random.default_rng(1)
+    vel = rng.normal(0, 0.1, (block.n_particles, 3))
+    block = block.with_state(block.state._replace(velocity=vel))
+    r = dshaft.run(block, n_steps=400, receivers={"velocity": list(range(block.n_particles))})
+    mom = np.asarray(r.receivers["velocity"]).sum(1)
+    assert np.allclose(mom, vel.sum(0), atol=1e-11)
+    # Random velocities excite the highest modes, whose Verlet energy error is
+    # about (omega h)^2 / 8 = 0.5 % at the default h = 0.1 h_crit: bounded, no drift.
+    e = np.asarray(r.energy["total"])
+    assert np.max(np.abs(e - e[0])) / e[0] < 1e-2
+    assert float(r.energy["rotational"][-1]) > 0  # shear springs spin particles
+
+
+def test_bond_breaks_beyond_tension_cutoff_and_stays_broken():
+    scene = dshaft.scenes.fcc_block(cells=(1, 1, 2), spacing=0.1, kn=1e5, fixed="bottom",
+                                    eps_max=1e-3)
+    scene = dshaft.scenes.with_load(scene, "velocity", "top", direction=(0, 0, 1),
+                                    amplitude=0.5)
+    r = dshaft.run(scene, duration=0.02, receivers={"force": [0]})
+    intact = np.asarray(r.final.bond_intact)
+    assert (~intact).sum() > 0
+    # The top layer now moves away freely: no tension is transmitted any more.
+    top = np.asarray(r.final.position)[:, 2] > 0.2
+    assert np.all(np.asarray(r.final.velocity)[top, 2] == pytest.approx(0.5))
+
+
+def test_gradient_matches_central_differences():
+    scene = dshaft.scenes.ball_chain(n_balls=12, restitution=0.5)
+
+    def loss(kn, damping):
+        r = dshaft.run(scene.with_params(kn=kn, damping=damping), n_steps=200, dt=0.004,
+                       receivers={"velocity": [3]})
+        return jnp.sum(r.receivers["velocity"][:, 0, 2] ** 2)
+
+    g = jax.grad(loss, argnums=(0, 1))(4000.0, 0.2)
+    h_k, h_d = 1e-2, 1e-6
+    fd_k = (loss(4000.0 + h_k, 0.2) - loss(4000.0 - h_k, 0.2)) / (2 * h_k)
+    fd_d = (loss(4000.0, 0.2 + h_d) - loss(4000.0, 0.2 - h_d)) / (2 * h_d)
+    assert float(g[0]) == pytest.approx(float(fd_k), rel=1e-6)
+    assert float(g[1]) == pytest.approx(float(fd_d), rel=1e-6)
+
+
+def test_gradient_through_shear_and_mass_of_block():
+    scene = dshaft.scenes.fcc_block(cells=(1, 1, 2), spacing=0.1, kn=1e5, ks=2e4)
+    scene = dshaft.scenes.with_load(scene, "half_sine", "top", direction=(1, 0, -1),
+                                    amplitude=1.0, duration=2e-3)
+
+    def loss(params):
+        r = dshaft.run(scene.with_params(**params), n_steps=100, dt=5e-5,
+                       receivers={"position": [scene.n_particles - 1]})
+        return jnp.sum(r.receivers["position"][-1] ** 2)
+
+    p = {"ks": jnp.asarray(2e4), "mass": jnp.asarray(1.0)}
+    g = jax.grad(loss)(p)
+    for key, h in (("ks", 1.0), ("mass", 1e-5)):
+        up = dict(p, **{key: p[key] + h})
+        dn = dict(p, **{key: p[key] - h})
+        fd = (loss(up) - loss(dn)) / (2 * h)
+        assert float(g[key]) == pytest.approx(float(fd), rel=1e-5)
+
+
+def test_jit_matches_eager_and_step_compiles_once():
+    scene = dshaft.scenes.fcc_block(cells=(1, 1, 2), spacing=0.1, kn=1e5, ks=1e4)
+    params, state = simulate.prepare(scene, jnp.float64)
+    sim = simulate.simulator(scene.config)
+    eager = state
+    with jax.disable_jit():
+        for _ in range(3):
+            eager = sim.step(params, eager, 1e-4)
+    jitted = jax.jit(sim.step)
+    s = state
+    for _ in range(3):
+        s = jitted(params, s, 1e-4)
+    assert np.allclose(eager.displacement, s.displacement, rtol=1e-12, atol=1e-18)
+    # Same layout, new numbers: no recompilation.
+    before = jitted._cache_size()
+    other = scene.with_params(kn=2e5)
+    p2, s2 = simulate.prepare(other, jnp.float64)
+    jitted(p2, s2, 1e-4)
+    assert jitted._cache_size() == before
+
+
+def test_result_fields_and_shapes():
+    scene = dshaft.scenes.ball_chain(n_balls=100)
+    r = dshaft.run(scene, n_steps=50, receivers={"velocity": [0, 50, 99],
+                                                  "acceleration": [99]}, sample_every=5)
+    assert r.times.shape == (11,)
+    assert r.receivers["velocity"].shape == (11, 3, 3)
+    assert r.receivers["acceleration"].shape == (11, 1, 3)
+    for key in ("kinetic", "rotational", "elastic", "gravitational", "dissipated", "total"):
+        assert r.energy[key].shape == (11,)
+    assert r.final.position.shape == (100, 3)
+    assert r.dt <= r.critical_dt
+
+
+def test_unstable_dt_is_refused_with_the_limit():
+    scene = dshaft.scenes.ball_chain()
+    h = timestep.critical_time_step(scene.config, scene.params)
+    with pytest.raises(StabilityError, match=f"{h:.6g}"):
+        dshaft.run(scene, n_steps=10, dt=1.01 * h)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    ({"n_steps": 10, "duration": 1.0}, "exactly one"),
+    ({}, "exactly one"),
+    ({"n_steps": 10, "receivers": {"speed": [0]}}, "speed"),
+    ({"n_steps": 10, "receivers": {"velocity": [500]}}, "valid indices"),
+    ({"n_steps": 10, "sample_every": 0}, "sample_every"),
+    ({"duration": -1.0}, "duration"),
+])
+def test_bad_run_arguments(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        dshaft.run(dshaft.scenes.ball_chain(n_balls=5), **kwargs)
+
+
+@pytest.mark.parametrize("builder,kwargs,match", [
+    ("ball_stack", {"mass": -1.0}, "mass"),
+    ("ball_stack", {"kn": 0.0}, "kn"),
+    ("ball_chain", {"restitution": 1.5}, "restitution"),
+    ("ball_chain", {"restitution": 0.0}, "restitution"),
+    ("fcc_block", {"spacing": 0.0}, "spacing"),
+    ("fcc_block", {"fixed": "botom"}, "bottom"),
+    ("binary_collision", {"poisson": 0.5}, "poisson"),
+    ("binary_collision", {"contact": "linear"}, "kn"),
+])
+def test_bad_builder_input(builder, kwargs, match):
+    with pytest.raises(InputError, match=match):
+        getattr(dshaft.scenes, builder)(**kwargs)
+
+
+def test_with_params_suggests_the_closest_name():
+    with pytest.raises(InputError, match="did you mean 'kn'"):
+        dshaft.scenes.ball_chain().with_params(kn_=1.0)
+
+
+def test_float32_keeps_small_displacements():
+    # Displacements are stored relative to the reference lattice, so float32 resolves
+    # a 1e-9 m motion 100 m from the origin.
+    results = {}
+    for flag in (True, False):
+        jax.config.update("jax_enable_x64", flag)
+        try:
+            scene = dshaft.scenes.ball_chain(n_balls=100, impulse_velocity=1e-6)
+            r = dshaft.run(scene, n_steps=100, receivers={"displacement": [99]})
+            results[flag] = np.asarray(r.receivers["displacement"])[:, 0, 2]
+        finally:
+            jax.config.update("jax_enable_x64", True)
+    scale = np.abs(results[True]).max()
+    assert scale > 1e-8
+    assert np.allclose(results[False], results[True], rtol=0, atol=1e-5 * scale)
