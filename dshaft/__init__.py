@@ -4,11 +4,18 @@ Public names: ``scenes`` (builders), ``run``, ``relax``, ``load``, ``thermal``,
 ``Scene``, ``Result``, and the error types.
 """
 
-from dshaft import scenes
-from dshaft.errors import InputError, SimulationError, StabilityError
-from dshaft.scene import Scene
-from dshaft.relaxation import Relaxed, relax
-from dshaft.simulate import Result, run
+import warnings
+
+# jax-md's neighbour-list pruning scatters int64 into int32 under x64; harmless.
+warnings.filterwarnings(
+    "ignore", message="scatter inputs have incompatible types", category=FutureWarning
+)
+
+from dshaft import scenes  # noqa: E402
+from dshaft.errors import InputError, SimulationError, StabilityError  # noqa: E402
+from dshaft.relaxation import Relaxed, relax  # noqa: E402
+from dshaft.scene import Scene  # noqa: E402
+from dshaft.simulate import Result, run  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -192,7 +192,7 @@ def scene_from_dict(doc: dict, where: str = "scene file"):
         raise InputError(f"{where}: needs a [scene] table with builder = \"...\"")
     spec = dict(doc["scene"])
     name = spec.pop("builder")
-    builders = list(scenes.__all__)
+    builders = list(scenes.BUILDERS)
     checks.choice(f"{where}: [scene] builder", name, builders)
     fn = getattr(scenes, name)
     valid = [p for p in inspect.signature(fn).parameters]

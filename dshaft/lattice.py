@@ -38,6 +38,15 @@ _ROTATIONS = {
             [1.0 / np.sqrt(3.0), 1.0 / np.sqrt(3.0), 1.0 / np.sqrt(3.0)],
         ]
     ),
+    # [110] along z, x along [001], y along [1-10] (used by calibration for the
+    # [110] wave speed).
+    "110": np.array(
+        [
+            [0.0, 0.0, 1.0],
+            [1.0 / SQRT2, -1.0 / SQRT2, 0.0],
+            [1.0 / SQRT2, 1.0 / SQRT2, 0.0],
+        ]
+    ),
 }
 
 # Periodic translation of one "cell" along each rotated axis, in half-cell integers,
@@ -45,9 +54,10 @@ _ROTATIONS = {
 _CELL_VECTORS = {
     "100": np.array([[2, 0, 0], [0, 2, 0], [0, 0, 2]], dtype=np.int64),
     "111": np.array([[1, -1, 0], [1, 1, -2], [2, 2, 2]], dtype=np.int64),
+    "110": np.array([[0, 0, 2], [1, -1, 0], [1, 1, 0]], dtype=np.int64),
 }
 # For "111" the z "cell" is one close-packed layer (a third of the [222] period).
-_CELL_LAYERS = {"100": 1, "111": 3}
+_CELL_LAYERS = {"100": 1, "111": 3, "110": 1}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -114,7 +124,7 @@ class Lattice:
 def _check_orientation(orientation: str) -> None:
     if orientation not in _ROTATIONS:
         raise InputError(
-            f"orientation={orientation!r} is not supported; use '100' or '111'"
+            f"orientation={orientation!r} is not supported; use '100', '110' or '111'"
         )
 
 

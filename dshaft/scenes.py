@@ -24,6 +24,8 @@ __all__ = [
     "binary_collision",
     "with_load",
 ]
+# The functions that build a scene from keyword arguments (what a TOML file names).
+BUILDERS = ["ball_stack", "ball_chain", "fcc_block", "binary_collision"]
 
 
 def _zeta(e: float) -> float:
@@ -175,7 +177,7 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
     checks.non_negative("ks", ks, "N/m")
     checks.restitution(restitution)
     checks.non_negative("gravity", gravity, "m/s^2")
-    checks.choice("orientation", orientation, ["100", "111"])
+    checks.choice("orientation", orientation, ["100", "110", "111"])
     if eps_max is not None:
         checks.positive("eps_max", eps_max, "m")
     if friction is not None:
@@ -307,6 +309,7 @@ def _thermal_builders():
     for name in thermal_scenes.__all__:
         globals()[name] = getattr(thermal_scenes, name)
         __all__.append(name)
+        BUILDERS.append(name)
 
 
 _thermal_builders()
