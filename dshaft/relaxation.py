@@ -15,8 +15,9 @@ F_applied the gravity and load forces, not on a fixed iteration count):
   close to critically damped. Iterations scale like omega_max/omega_1 instead of
   (omega_max/omega_1)^2 for fixed viscous damping. This is our reading of the seed's
   "adaptive equilibrium DR".
-- ``"local"``: Cundall's local damping ``F_d = -gamma |R| sign(v)`` (PFC's default),
-  with ``sign`` replaced by ``tanh(v / v_s)`` so that gradients stay finite.
+- ``"local"``: Cundall's local damping ``F_d = -gamma |R| sign(v)`` per degree of
+  freedom (PFC's default). Relaxation runs in a ``while_loop`` and is not
+  differentiated, so the hard ``sign`` is kept.
 
 The update is the damped central difference
 ``v+ = ((2 - c h) v- + 2 h R / m) / (2 + c h)``, ``x+ = x + h v+``.
@@ -88,7 +89,6 @@ def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple
         history = jnp.full((max_iterations,), jnp.nan, dtype)
         tracked = jnp.zeros((max_iterations if track else 0, len(track), 3), dtype)
         track_idx = np.asarray(track, np.int32)
-        v_scale = jnp.maximum(jnp.max(jnp.abs(r0 / mass)) * dt, 1e-30)
 
         def residual(s):
             return jnp.linalg.norm(jnp.where(fmask, s.force, 0.0)) / ref
@@ -104,7 +104,7 @@ def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple
                 c = 2.0 * jnp.sqrt(omega2)
                 v_new = ((2.0 - c * dt) * v + 2.0 * dt * r / mass) / (2.0 + c * dt)
             elif method == "local":
-                damp = gamma * jnp.abs(r) * jnp.tanh(v / v_scale)
+                damp = gamma * jnp.abs(r) * jnp.sign(v)
                 v_new = v + dt * (r - damp) / mass
             else:
                 v_new = v + dt * r / mass
