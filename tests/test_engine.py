@@ -209,3 +209,48 @@ def test_float32_keeps_small_displacements():
     scale = np.abs(results[True]).max()
     assert scale > 1e-8
     assert np.allclose(results[False], results[True], rtol=0, atol=1e-5 * scale)
+
+
+def test_constant_end_load_stretches_chain_by_n_over_k():
+    # A chain fixed at ball 0, pulled at the top by F: every bond carries F, so the
+    # top moves (n - 1) F / k at equilibrium.
+    n, k, force = 10, 4000.0, 25.0
+    scene = dshaft.scenes.ball_chain(n_balls=n, kn=k, restitution=1.0, impulse_velocity=0.0)
+    scene = dshaft.scenes.with_load(scene, "constant", [n - 1], direction=(0, 0, 1),
+                                    amplitude=force)
+    relaxed = dshaft.relax(scene, method="adaptive", tol=1e-10)
+    assert relaxed.position[n - 1, 2] - (n - 1) == pytest.approx((n - 1) * force / k, rel=1e-8)
+    # Dynamically, the load's work equals the energy stored plus kinetic (undamped).
+    r = dshaft.run(scene, duration=2.0)
+    total = np.asarray(r.energy["total"])
+    assert np.max(np.abs(total)) < 1e-3 * float(np.max(r.energy["external"]))
+
+
+def test_ctrl_c_keeps_the_samples_recorded_so_far(tmp_path, monkeypatch):
+    scene = dshaft.scenes.fcc_block(cells=(6, 6, 6), spacing=0.1, kn=1e6)
+    rng = np.random.default_rng(0)
+    scene = scene.with_state(scene.state._replace(
+        velocity=rng.normal(0, 0.01, (scene.n_particles, 3))))
+    real = simulate.compiled_rollout
+    calls = {"n": 0}
+
+    def interrupt_on_third(*args):
+        fn = real(*args)
+
+        def wrapped(*a):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise KeyboardInterrupt
+            return fn(*a)
+
+        return wrapped
+
+    monkeypatch.setattr(simulate, "compiled_rollout", interrupt_on_third)
+    out = tmp_path / "partial.h5"
+    r = dshaft.run(scene, n_steps=30000, receivers={"velocity": [0]}, output=out)
+    assert r.interrupted
+    chunks = simulate._host_chunks(30000, scene.n_particles, 1)
+    assert len(chunks) >= 3
+    assert len(r.times) == 1 + chunks[0] + chunks[1]
+    back = dshaft.load(out)
+    assert back.interrupted and len(back.times) == len(r.times)
