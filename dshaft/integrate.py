@@ -30,8 +30,9 @@ class Forces(NamedTuple):
     bond_intact: jax.Array
     bond_shear: jax.Array | None
     contacts: object
-    dissipated: jax.Array  # J in this step
+    dissipated: jax.Array  # J in this step (friction slip; dashpots without ``damping``)
     elastic: jax.Array  # J stored
+    damping: jax.Array | None = None  # (N, 3) bond dashpot forces, for exact work
 
 
 def masses(config: MechConfig, params) -> jax.Array:
@@ -87,11 +88,15 @@ def compute_forces(config: MechConfig, params, disp, vel, omega, state, dt) -> F
     torque = jnp.zeros_like(disp) if config.rotations else None
     dissipated = jnp.zeros((), dtype)
     elastic = jnp.zeros((), dtype)
+    damping = None
     intact, shear, contacts = state.bond_intact, state.bond_shear, state.contacts
     if config.n_bonds:
         out = bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt)
         force = force.at[config.bond_i].add(out.force_i)
         force = force.at[config.bond_j].add(-out.force_i)
+        if out.damping_i is not None:
+            damping = jnp.zeros_like(disp).at[config.bond_i].add(out.damping_i)
+            damping = damping.at[config.bond_j].add(-out.damping_i)
         if config.rotations:
             torque = torque.at[config.bond_i].add(out.torque_i)
             torque = torque.at[config.bond_j].add(out.torque_j)
@@ -110,7 +115,7 @@ def compute_forces(config: MechConfig, params, disp, vel, omega, state, dt) -> F
         dissipated, elastic = dissipated + diss_c, elastic + e_c
     if config.gravity:
         force = force.at[:, 2].add(-mass * params["gravity"])
-    return Forces(force, torque, intact, shear, contacts, dissipated, elastic)
+    return Forces(force, torque, intact, shear, contacts, dissipated, elastic, damping)
 
 
 def make_step(config: MechConfig) -> Simulator:
@@ -134,6 +139,7 @@ def make_step(config: MechConfig) -> Simulator:
             bond_shear=f.bond_shear,
             contacts=f.contacts,
             elastic=f.elastic,
+            damping_force=f.damping,
         )
 
     def step(params, state: MechState, dt) -> MechState:
@@ -164,6 +170,14 @@ def make_step(config: MechConfig) -> Simulator:
         work = work + jnp.sum(jnp.where(~free, reaction * (disp - state.displacement), 0.0))
         # Kick the second half step.
         velocity = kinematic_velocity(config, params, v_half + 0.5 * dt * force / mass)
+        dissipated = f.dissipated
+        if f.damping is not None and state.damping_force is not None:
+            # The scheme's exact work of the dashpots on the kinetic energy: each
+            # half kick with force F moves v by h F / 2m, doing (h/4) F.(v_a + v_b).
+            dissipated = dissipated - 0.25 * dt * (
+                jnp.sum(state.damping_force * (state.velocity + v_half))
+                + jnp.sum(f.damping * (v_half + velocity))
+            )
         omega = None
         if config.rotations:
             omega = w_half + 0.5 * dt * f.torque / inert
@@ -178,9 +192,10 @@ def make_step(config: MechConfig) -> Simulator:
             bond_shear=f.bond_shear,
             contacts=f.contacts,
             time=t_new,
-            dissipated=state.dissipated + f.dissipated,
+            dissipated=state.dissipated + dissipated,
             external_work=state.external_work + work,
-        elastic=f.elastic,
+            elastic=f.elastic,
+            damping_force=f.damping,
         )
 
     return Simulator(init, step)

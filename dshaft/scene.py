@@ -96,6 +96,8 @@ class MechConfig(StaticArrays):
       fixed: (N,) bool, nodes held in place.
       bond_i, bond_j, bond_vector: the bond table (see ``dshaft.lattice``).
       contact: unbonded contact law, "none", "linear" or "hertz".
+      dashpots: normal dashpots are compiled in (false for undamped scenes;
+        ``with_params(damping=...)`` turns them on).
       shear: tangential springs on (ks > 0 somewhere).
       rotations: rotational degrees of freedom integrated (tangential forces exist).
       friction: Coulomb cap on tangential forces.
@@ -116,6 +118,7 @@ class MechConfig(StaticArrays):
     bond_j: np.ndarray
     bond_vector: np.ndarray
     contact: str = "none"
+    dashpots: bool = True
     shear: bool = False
     rotations: bool = False
     friction: bool = False
@@ -152,6 +155,8 @@ class MechState(NamedTuple):
     time: seconds. dissipated: work dissipated by damping and friction, J.
     external_work: work done on the system by loads and prescribed motion, J.
     elastic: elastic energy stored in bonds and contacts at the last evaluation, J.
+    damping_force: (N, 3) bond dashpot force of the last evaluation (kept so that
+      the dissipated work is the scheme's exact discrete work), or None.
     """
 
     displacement: jax.Array
@@ -166,6 +171,7 @@ class MechState(NamedTuple):
     dissipated: jax.Array
     external_work: jax.Array
     elastic: jax.Array
+    damping_force: Any = None
 
 
 # Parameters a mechanics scene may carry, with what they mean; ``with_params``
@@ -217,7 +223,10 @@ class Scene:
             )
         params = dict(self.params)
         params.update(updates)
-        return dataclasses.replace(self, params=params)
+        config = self.config
+        if "damping" in updates and getattr(config, "dashpots", True) is False:
+            config = dataclasses.replace(config, dashpots=True)
+        return dataclasses.replace(self, config=config, params=params)
 
     def with_state(self, state) -> "Scene":
         return dataclasses.replace(self, state=state)

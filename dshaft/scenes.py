@@ -77,8 +77,9 @@ def ball_stack(n_balls: int = 9, diameter: float = 1.0, mass: float = 1.5708,
     Ball i sits at z = i * diameter, touching its neighbours with no initial force.
     Contacts are unbonded linear spring-dashpots (compression only, separate freely).
     """
-    if int(n_balls) < 2:
-        raise InputError(f"n_balls={n_balls!r} must be an integer >= 2")
+    _count("n_balls", n_balls, 2)
+    checks.scalars(diameter=diameter, mass=mass, kn=kn, restitution=restitution,
+                   gravity=gravity)
     checks.positive("diameter", diameter, "m")
     checks.positive("mass", mass, "kg")
     checks.positive("kn", kn, "N/m")
@@ -101,6 +102,7 @@ def ball_stack(n_balls: int = 9, diameter: float = 1.0, mass: float = 1.5708,
         bond_j=empty_i,
         bond_vector=np.zeros((0, 3)),
         contact="linear",
+        dashpots=restitution < 1.0,
         gravity=gravity > 0,
     )
     params = _params(mass, kn, damping=_zeta(restitution), gravity=gravity)
@@ -115,8 +117,9 @@ def ball_chain(n_balls: int = 100, spacing: float = 1.0, mass: float = 1.5708,
     Neighbours are joined by linear visco-elastic bonds; the top ball (n - 1) starts
     with ``impulse_velocity`` towards the chain (-z). No gravity.
     """
-    if int(n_balls) < 2:
-        raise InputError(f"n_balls={n_balls!r} must be an integer >= 2")
+    _count("n_balls", n_balls, 2)
+    checks.scalars(spacing=spacing, mass=mass, kn=kn, restitution=restitution,
+                   impulse_velocity=impulse_velocity)
     checks.positive("spacing", spacing, "m")
     checks.positive("mass", mass, "kg")
     checks.positive("kn", kn, "N/m")
@@ -139,10 +142,32 @@ def ball_chain(n_balls: int = 100, spacing: float = 1.0, mass: float = 1.5708,
         bond_i=lat.bond_i,
         bond_j=lat.bond_j,
         bond_vector=lat.bond_vector,
+        dashpots=restitution < 1.0,
         lattice_spacing=float(spacing),
     )
     params = _params(mass, kn, damping=_zeta(restitution))
     return Scene(config, params, _initial_state(n, lat.n_bonds, velocity))
+
+
+def _count(name, value, minimum: int) -> int:
+    """An integer >= minimum, or InputError (bools and non-integral floats too)."""
+    try:
+        ok = not isinstance(value, bool) and float(value) == int(value) >= minimum
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        raise InputError(f"{name}={value!r} must be an integer >= {minimum}")
+    return int(value)
+
+
+def _triple(name, value) -> tuple:
+    try:
+        items = tuple(value)
+    except TypeError:
+        items = ()
+    if len(items) != 3 or isinstance(value, (str, dict)):
+        raise InputError(f"{name}={value!r} must be three values, one per axis x, y, z")
+    return items
 
 
 def _fixed_nodes(fixed, position, spacing) -> np.ndarray:
@@ -155,7 +180,15 @@ def _fixed_nodes(fixed, position, spacing) -> np.ndarray:
         tol = 0.25 * spacing
         return z < z.min() + tol if fixed == "bottom" else z > z.max() - tol
     mask = np.zeros(n, bool)
-    mask[np.asarray(fixed, np.int64)] = True
+    try:
+        index = np.asarray(fixed, float).reshape(-1)
+    except (TypeError, ValueError):
+        index = np.array([np.nan])
+    if index.size and not (np.all(index == np.round(index)) and index.min() >= 0
+                           and index.max() < n):
+        raise InputError(f"fixed={fixed!r} must be 'bottom', 'top', 'none' or node "
+                         f"indices in [0, {n - 1}]")
+    mask[index.astype(np.int64)] = True
     return mask
 
 
@@ -171,6 +204,8 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
     wraps bonds across the chosen axes. ``rotations`` defaults to ks > 0.
     ``eps_max`` (m) turns on breakage; ``friction`` caps the shear springs.
     """
+    checks.scalars(spacing=spacing, density=density, kn=kn, ks=ks,
+                   restitution=restitution, gravity=gravity)
     checks.positive("spacing", spacing, "m")
     checks.positive("density", density, "kg/m^3")
     checks.positive("kn", kn, "N/m")
@@ -182,7 +217,9 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
         checks.positive("eps_max", eps_max, "m")
     if friction is not None:
         checks.non_negative("friction", friction)
-    lat = lattice.fcc_box(tuple(cells), spacing, orientation, tuple(periodic))
+    cells = tuple(_count("cells", c, 1) for c in _triple("cells", cells))
+    periodic = tuple(bool(p) for p in _triple("periodic", periodic))
+    lat = lattice.fcc_box(cells, spacing, orientation, periodic)
     mass = density * lat.node_volume
     shear = bool(np.any(np.asarray(ks) > 0))
     rot = shear if rotations is None else bool(rotations)
@@ -198,6 +235,7 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
         bond_i=lat.bond_i,
         bond_j=lat.bond_j,
         bond_vector=lat.bond_vector,
+        dashpots=restitution < 1.0,
         shear=shear,
         rotations=rot,
         friction=friction is not None,
@@ -226,6 +264,10 @@ def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: fl
     sqrt(5/6) zeta(e), which is approximate: ``calibration.fit_restitution``
     makes it exact.
     """
+    checks.scalars(radius=radius, density=density, velocity=velocity,
+                   restitution=restitution)
+    if contact == "hertz":
+        checks.scalars(youngs=youngs, poisson=poisson)
     checks.positive("radius", radius, "m")
     checks.positive("density", density, "kg/m^3")
     checks.positive("velocity", velocity, "m/s")
@@ -256,6 +298,7 @@ def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: fl
         bond_j=empty_i,
         bond_vector=np.zeros((0, 3)),
         contact=contact,
+        dashpots=restitution < 1.0,
     )
     params = _params(mass, 0.0 if kn is None else kn, damping=zeta,
                      youngs=youngs, poisson=poisson)

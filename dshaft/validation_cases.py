@@ -157,7 +157,7 @@ def chain_cases(fast: bool, plots) -> list[dict]:
     total = np.asarray(run.energy["total"])
     balance = float(np.max(np.abs(total - total[0])) / total[0])
     cases.append(make_case(
-        "chain_energy_balance", balance, 0.0, "1", 2e-2, rel_error=balance,
+        "chain_energy_balance", balance, 0.0, "1", 2e-3, rel_error=balance,
         note="e = 0.3: kinetic + elastic + dissipated, max deviation over 8 s"))
     if plots:
         plt = _plt()

@@ -254,3 +254,27 @@ def test_ctrl_c_keeps_the_samples_recorded_so_far(tmp_path, monkeypatch):
     assert len(r.times) == 1 + chunks[0] + chunks[1]
     back = dshaft.load(out)
     assert back.interrupted and len(back.times) == len(r.times)
+
+
+def test_energy_balance_closes_with_damping_at_second_order():
+    errors = []
+    for safety in (0.1, 0.05):
+        r = dshaft.run(dshaft.scenes.ball_chain(restitution=0.3), duration=8.0, safety=safety)
+        total = np.asarray(r.energy["total"])
+        assert float(r.energy["dissipated"][-1]) > 0.9 * float(total[0])
+        errors.append(np.max(np.abs(total - total[0])) / total[0])
+    assert errors[0] < 1e-3
+    assert errors[0] / errors[1] == pytest.approx(4.0, rel=0.15)
+    # Prescribed motion against damped, sheared bonds: load work = stored + dissipated.
+    block = dshaft.scenes.fcc_block(cells=(2, 2, 2), spacing=0.1, kn=1e6, ks=2e5,
+                                    restitution=0.5, fixed="bottom")
+    block = dshaft.scenes.with_load(block, "velocity", "top", direction=(0, 0, 1),
+                                    amplitude=0.01)
+    r = dshaft.run(block, n_steps=3000)
+    assert np.max(np.abs(np.asarray(r.energy["total"]))) < 1e-3 * float(r.energy["external"][-1])
+
+
+def test_undamped_scene_compiles_no_dashpots_until_damping_is_set():
+    scene = dshaft.scenes.ball_chain(restitution=1.0)
+    assert not scene.config.dashpots
+    assert scene.with_params(damping=0.1).config.dashpots

@@ -27,7 +27,8 @@ class BondOutput(NamedTuple):
     torque_j: jnp.ndarray | None  # (B, 3) on j
     intact: jnp.ndarray  # (B,) bool after this step
     shear: jnp.ndarray | None  # (B, 3)
-    dissipated: jnp.ndarray  # () J dissipated in this step
+    damping_i: jnp.ndarray | None  # (B, 3) dashpot part of force_i (None: no dashpots)
+    dissipated: jnp.ndarray  # () J dissipated by friction slip in this step
     energy: jnp.ndarray  # () J stored elastic energy
 
 
@@ -60,17 +61,17 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
         dist = r0 - g.overlap
         g = g._replace(overlap=-(2.0 * jnp.dot(e0, d) + jnp.dot(d, d)) / (dist + r0))
         approach = -jnp.dot(g.v_rel, g.n)
-        c = dashpot_coefficient(z, g.reduced_mass, k)
+        c = dashpot_coefficient(z, g.reduced_mass, k) if config.dashpots else 0.0
         normal = k * g.overlap + c * approach
         if eps_max is not None:
             ok = ok & (g.overlap >= -eps_max)
         touching = g.overlap > 0
         engaged = ok | touching
         normal = jnp.where(engaged, normal, 0.0)
-        damp_work = jnp.where(engaged, c * approach**2 * dt, 0.0)
+        damp_i = jnp.where(engaged, -c * approach, 0.0) * g.n if config.dashpots else None
         energy = jnp.where(engaged, 0.5 * k * g.overlap**2, 0.0)
         f_i = -normal * g.n
-        out = [f_i, None, None, ok, None, damp_work, energy]
+        out = [f_i, None, None, ok, None, damp_i, jnp.zeros((), f_i.dtype), energy]
         if config.shear:
             f_t, s_new, slip, e_t = tangential_spring(
                 s_old, g, dt, k_s, normal, friction
@@ -79,8 +80,8 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
             s_new = jnp.where(engaged, s_new, 0.0)
             out[0] = f_i + f_t
             out[4] = s_new
-            out[5] = damp_work + jnp.where(engaged, slip, 0.0)
-            out[6] = energy + jnp.where(engaged, e_t, 0.0)
+            out[6] = jnp.where(engaged, slip, 0.0)
+            out[7] = energy + jnp.where(engaged, e_t, 0.0)
             if wi is not None:
                 out[1] = jnp.cross(ri * g.n, f_t)
                 out[2] = jnp.cross(rj * g.n, f_t)
@@ -104,7 +105,8 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
         intact,
         shear_in,
     )
-    f_i, t_i, t_j, ok, s_new, damp, energy = res
+    f_i, t_i, t_j, ok, s_new, damp_i, slip, energy = res
     return BondOutput(
-        f_i, t_i, t_j, ok, s_new if shear is not None else None, damp.sum(), energy.sum()
+        f_i, t_i, t_j, ok, s_new if shear is not None else None, damp_i, slip.sum(),
+        energy.sum(),
     )
