@@ -14,6 +14,7 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dshaft.contacts.bonds import bond_forces
 from dshaft.scene import MechConfig, MechState
@@ -71,12 +72,12 @@ def kinematic_velocity(config: MechConfig, params, velocity) -> jax.Array:
     return velocity
 
 
-def driven_mask(config: MechConfig) -> jax.Array:
-    """(N,) nodes whose motion is imposed (fixed or prescribed velocity)."""
-    mask = jnp.asarray(config.fixed)
+def driven_mask(config: MechConfig) -> np.ndarray:
+    """(N,) bool, nodes whose motion is imposed (fixed or prescribed velocity)."""
+    mask = np.array(config.fixed, bool)
     for load in config.loads:
         if load.kind == "velocity":
-            mask = mask.at[load.nodes].set(True)
+            mask[load.nodes] = True
     return mask
 
 

@@ -115,8 +115,10 @@ def observer(config, receivers: tuple):
             elif quantity == "force":
                 rec[quantity] = state.force[idx]
             else:
+                # Driven nodes do not accelerate with their force (it is a reaction).
                 mass = integrate.masses(config, params)[idx, None]
-                rec[quantity] = state.force[idx] / mass
+                free = ~np.asarray(integrate.driven_mask(config))[idx, None]
+                rec[quantity] = jnp.where(free, state.force[idx] / mass, 0.0)
         return {
             "time": state.time,
             "receivers": rec,
@@ -278,6 +280,11 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, receivers=None,
                 )
                 done = sum(r["time"].shape[0] for r in records) - 1
                 step_no = done * every + k
+                # Keep this chunk's samples recorded before the bad step.
+                good = (k - 1) // every
+                if good:
+                    records.append(jax.tree_util.tree_map(lambda x: x[:good], obs))
+                    done += good
                 partial = _result(scene, records, dt_used, h_crit, start, spec, True)
                 if output is not None:
                     partial.save(output)

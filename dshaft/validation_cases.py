@@ -164,11 +164,14 @@ def chain_cases(fast: bool, plots) -> list[dict]:
         acc = np.asarray(run.receivers["acceleration"])[:, :, 2]
         t = np.asarray(run.times)
         fig, ax = plt.subplots(figsize=(6, 6))
-        scale = 2.5 / max(np.max(np.abs(acc)), 1e-30)
-        for k in range(99, -1, -3):
-            ax.plot(t, (99 - k) + scale * acc[:, k] * (1 + (99 - k) / 20), lw=0.5, color="k")
-        ax.set(xlabel="time (s)", ylabel="receiver distance from source (balls)",
-               title="1-D P-wave in a 100-ball chain, e = 0.3 (seed Fig. 5.9)")
+        for k in range(99, 0, -2):
+            # Each trace normalised to its own peak, so that the attenuated arrivals
+            # and the reflection from the fixed bottom stay visible.
+            trace = acc[:, k] / max(np.max(np.abs(acc[:, k])), 1e-30)
+            ax.plot(t, (99 - k) + 1.6 * trace, lw=0.5, color="k")
+        ax.set(xlabel="time (s)", ylabel="receiver distance from source (m)",
+               title="1-D P-wave in a 100-ball chain, e = 0.3 (seed Fig. 5.9)\n"
+                     "acceleration, each trace normalised")
         fig.tight_layout()
         fig.savefig(plots / "fig5_9_chain_wave.png", dpi=120)
         plt.close("all")
