@@ -278,3 +278,17 @@ def test_undamped_scene_compiles_no_dashpots_until_damping_is_set():
     scene = dshaft.scenes.ball_chain(restitution=1.0)
     assert not scene.config.dashpots
     assert scene.with_params(damping=0.1).config.dashpots
+
+
+def test_run_compiles_once_for_new_parameter_values():
+    scene = dshaft.scenes.ball_chain(n_balls=16)
+    dshaft.run(scene, n_steps=40, dt=1e-3, receivers={"velocity": [3]})
+    roll = simulate.compiled_rollout(
+        simulate.simulator(scene.config).step,
+        simulate.observer(scene.config, (("velocity", (3,)),)), 40, 1)
+    size = roll._cache_size()
+    assert size >= 1
+    for kn in (3000.0, 5000.0):
+        dshaft.run(scene.with_params(kn=kn, mass=2.0), n_steps=40, dt=1e-3,
+                   receivers={"velocity": [3]})
+    assert roll._cache_size() == size
