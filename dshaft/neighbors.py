@@ -9,6 +9,7 @@ carried across rebuilds by ``remap_history``, matching slots by partner index.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -38,24 +39,55 @@ def contact_cutoff(radius: np.ndarray) -> tuple[float, float]:
     return 2.0 * r_max, 0.5 * r_max
 
 
-def allocate(radius: np.ndarray, position, extra_capacity: int = 0):
-    """A neighbour list for ``position`` (N, 3), sized on the host."""
+def allocate(
+    radius: np.ndarray, position, extra_capacity: int = 0, capacity: int = 0, dtype=None
+):
+    """A neighbour list for ``position`` (N, 3) m, sized on the host (outside jit).
+
+    The automatic size is jax-md's ``int(1.25 max_occupancy + extra_capacity)``
+    slots per particle. ``capacity`` > 0 asks for that many slots instead (raised to
+    the current occupancy if smaller; at most N - 1). ``dtype`` is the float type
+    the list will be updated with inside the step (the reference positions must
+    match it), default that of ``position``.
+    """
     cutoff, skin = contact_cutoff(radius)
     fn = _neighbour_fn(cutoff, skin)
-    return fn.allocate(jnp.asarray(position), extra_capacity=int(extra_capacity))
+    pos = jnp.asarray(np.asarray(position), dtype)
+    n = pos.shape[0]
+    nbrs = fn.allocate(pos, extra_capacity=int(extra_capacity) + int(capacity))
+    if _width(nbrs) == 0 and n > 1:
+        # At least one slot: a zero-width table has nothing to carry history with
+        # when it grows (and the first contact would overflow it anyway).
+        nbrs = fn.allocate(pos, extra_capacity=1)
+    if capacity:
+        occupancy = int(np.max(np.sum(np.asarray(nbrs.idx) < n, axis=1), initial=0))
+        width = min(max(int(capacity), occupancy), _width(nbrs))
+        nbrs = dataclasses.replace(nbrs, idx=nbrs.idx[:, :width], max_occupancy=width)
+    return nbrs
 
 
 def update(neighbours, position):
-    """Rebuild the list if particles moved more than half the skin (inside jit)."""
-    return neighbours.update(position)
+    """Rebuild the list if particles moved more than half the skin (inside jit).
+
+    Positions enter without their gradient: the list only selects pairs, the
+    forces of the selected pairs carry the derivatives.
+    """
+    return neighbours.update(jax.lax.stop_gradient(position))
 
 
 def overflowed(neighbours) -> jax.Array:
+    """Nonzero once any update since allocation needed more slots than it has
+    (sticky: the flag stays set; the slots then miss pairs, so the chunk is void)."""
     return neighbours.did_buffer_overflow
 
 
-def capacity(neighbours) -> int:
+def _width(neighbours) -> int:
     return int(neighbours.idx.shape[1])
+
+
+def capacity(neighbours) -> int:
+    """Slots per particle (K of the (N, K) partner table)."""
+    return _width(neighbours)
 
 
 def partner_index(neighbours) -> jax.Array:

@@ -198,12 +198,7 @@ def stress_cases(fast: bool, plots) -> list[dict]:
 stress_cases.case_names = ("love_weber_c11",)
 
 
-def _contact_producers():
-    try:
-        from dshaft.contacts import validation
-    except ImportError:
-        return []
-    return list(validation.PRODUCERS)
+from dshaft.contacts import validation as _contact_validation  # noqa: E402
 
-
-PRODUCERS = [stack_cases, block_cases, chain_cases, stress_cases] + _contact_producers()
+PRODUCERS = [stack_cases, block_cases, chain_cases, stress_cases,
+             *_contact_validation.PRODUCERS]

@@ -27,7 +27,10 @@ def bond_partner_table(config) -> np.ndarray:
     """(N, max_degree) bonded partners of each node, padded with -1."""
     n = config.n_particles
     pairs = np.concatenate(
-        [np.stack([config.bond_i, config.bond_j], 1), np.stack([config.bond_j, config.bond_i], 1)]
+        [
+            np.stack([config.bond_i, config.bond_j], 1),
+            np.stack([config.bond_j, config.bond_i], 1),
+        ]
     )
     degree = np.bincount(pairs[:, 0], minlength=n)
     width = max(int(degree.max(initial=0)), 1)
@@ -41,19 +44,36 @@ def bond_partner_table(config) -> np.ndarray:
 
 
 def init_contacts(config, position, dtype, extra_capacity=0) -> ContactState:
-    nbrs = neighbors.allocate(config.radius, position, extra_capacity)
+    """Allocate the neighbour list at ``position`` (N, 3) m (host) and zero history.
+
+    ``config.neighbour_capacity`` > 0 fixes the slots per particle; otherwise
+    jax-md's automatic size plus ``extra_capacity``.
+    """
+    nbrs = neighbors.allocate(
+        config.radius, position, extra_capacity, config.neighbour_capacity, dtype
+    )
     law = LAWS[config.contact]
     k = neighbors.capacity(nbrs)
     return ContactState(nbrs, law.init_history((config.n_particles, k), dtype))
 
 
 def grow(config, cstate: ContactState, position, extra_capacity) -> ContactState:
-    """Re-allocate a larger list on the host, carrying the history over."""
-    fresh = neighbors.allocate(config.radius, position, extra_capacity)
+    """Re-allocate a larger list on the host at ``position``, carrying the history.
+
+    Used by ``dshaft.run`` after an overflow: the chunk is then re-run from the
+    state whose contacts are ``cstate`` (which had not overflowed).
+    """
+    dtype = jax.tree_util.tree_leaves(cstate.history)[0].dtype
+    capacity = max(config.neighbour_capacity, neighbors.capacity(cstate.neighbours))
+    fresh = neighbors.allocate(config.radius, position, extra_capacity, 0, dtype)
+    if neighbors.capacity(fresh) <= capacity:
+        fresh = neighbors.allocate(
+            config.radius, position, 0, capacity + max(int(extra_capacity), 1), dtype
+        )
     history = neighbors.remap_history(
         neighbors.partner_index(cstate.neighbours),
         neighbors.partner_index(fresh),
-        jax.tree_util.tree_map(lambda h: h, cstate.history),
+        cstate.history,
     )
     return ContactState(fresh, history)
 
@@ -86,7 +106,7 @@ def contact_forces(config, params, pos, vel, omega, cstate, mass, dt):
         new_hist = jax.tree_util.tree_map(
             lambda a, b: jnp.where(active, a, b), new_hist, zero
         )
-        mask = lambda x: jnp.where(active, x, 0.0)  # noqa: E731
+        mask = lambda x: jnp.where(active, x, 0.0)
         return (
             mask(f),
             None if torque is None else mask(torque),
@@ -95,7 +115,9 @@ def contact_forces(config, params, pos, vel, omega, cstate, mass, dt):
             mask(energy),
         )
 
-    per_slot = jax.vmap(jax.vmap(one, in_axes=(None, 0, None, 0, None, 0, None, 0, None, 0, 0, 0)))
+    per_slot = jax.vmap(
+        jax.vmap(one, in_axes=(None, 0, None, 0, None, 0, None, 0, None, 0, 0, 0))
+    )
     w = omega if omega is not None else None
     f, t, history, diss, energy = per_slot(
         pos,
@@ -112,4 +134,10 @@ def contact_forces(config, params, pos, vel, omega, cstate, mass, dt):
         valid,
     )
     torque = None if t is None else t.sum(1)
-    return f.sum(1), torque, ContactState(nbrs, history), 0.5 * diss.sum(), 0.5 * energy.sum()
+    return (
+        f.sum(1),
+        torque,
+        ContactState(nbrs, history),
+        0.5 * diss.sum(),
+        0.5 * energy.sum(),
+    )

@@ -1,0 +1,279 @@
+"""Neighbour lists (``dshaft.neighbors``) and the dense-slot contact driver
+(``dshaft.contacts.unbonded``): against brute force, history across rebuilds,
+overflow detected and recovered by ``dshaft.run`` with identical results."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import dshaft
+from dshaft import neighbors
+from dshaft.contacts import unbonded
+from dshaft.scene import MechConfig, MechState, Scene
+
+RADIUS = 0.01
+MASS = 2500.0 * 4.0 / 3.0 * np.pi * RADIUS**3
+
+
+def _scene(
+    reference,
+    velocity=None,
+    contact="hertz",
+    friction=0.5,
+    fixed=None,
+    gravity=0.0,
+    capacity=0,
+    radius=None,
+    bonds=None,
+    youngs=1e8,
+    damping=0.3,
+):
+    """A free-form unbonded scene (built directly from ``MechConfig``)."""
+    n = len(reference)
+    shear = friction is not None
+    bond_i, bond_j = (
+        (np.zeros(0, np.int64),) * 2 if bonds is None else map(np.asarray, zip(*bonds))
+    )
+    radius = np.full(n, RADIUS) if radius is None else np.asarray(radius, float)
+    reference = np.asarray(reference, float)
+    config = MechConfig(
+        builder="test",
+        builder_args=(),
+        reference=reference,
+        radius=radius,
+        fixed=np.zeros(n, bool) if fixed is None else np.asarray(fixed, bool),
+        bond_i=bond_i,
+        bond_j=bond_j,
+        bond_vector=reference[bond_j] - reference[bond_i],
+        contact=contact,
+        shear=shear,
+        rotations=shear,
+        friction=shear,
+        gravity=gravity > 0,
+        neighbour_capacity=capacity,
+    )
+    params = {
+        "mass": np.float64(MASS),
+        "kn": np.float64(1e3),
+        "ks": np.float64(0.0),
+        "damping": np.float64(damping),
+        "friction": np.float64(friction or 0.0),
+        "eps_max": np.float64(np.inf),
+        "gravity": np.float64(gravity),
+        "youngs": np.float64(youngs),
+        "poisson": np.float64(0.25),
+        "loads": [],
+    }
+    z = np.zeros((n, 3))
+    vel = z.copy() if velocity is None else np.asarray(velocity, float)
+    state = MechState(
+        z,
+        vel,
+        z.copy(),
+        z.copy() if shear else None,
+        z.copy() if shear else None,
+        np.ones(len(bond_i), bool),
+        None,
+        None,
+        np.float64(0.0),
+        np.float64(0.0),
+        np.float64(0.0),
+        np.float64(0.0),
+    )
+    return Scene(config, params, state)
+
+
+def _pile(capacity=0):
+    """Six spheres dropped in a loose column onto a fixed 2 x 2 base: they crowd."""
+    base = [[x, y, 0.0] for x in (0, 2 * RADIUS) for y in (0, 2 * RADIUS)]
+    rng = np.random.default_rng(0)
+    drop = [
+        [
+            RADIUS * (1 + 0.3 * rng.standard_normal()),
+            RADIUS * (1 + 0.3 * rng.standard_normal()),
+            RADIUS * (2.2 + 2.6 * k),
+        ]
+        for k in range(6)
+    ]
+    fixed = np.arange(10) < 4
+    return _scene(np.array(base + drop), fixed=fixed, gravity=9.81, capacity=capacity)
+
+
+def _listed_pairs(nbrs):
+    idx = np.asarray(neighbors.partner_index(nbrs))
+    n = idx.shape[0]
+    return {(i, int(j)) for i in range(n) for j in idx[i] if j < n}
+
+
+def test_neighbour_list_contains_every_touching_pair():
+    rng = np.random.default_rng(1)
+    n = 40
+    radius = RADIUS * rng.uniform(0.5, 1.0, n)
+    pos = rng.uniform(0.0, 0.08, (n, 3))
+    nbrs = neighbors.allocate(radius, pos)
+    step = jax.jit(neighbors.update)
+    for _ in range(6):
+        dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+        touching = {
+            (i, j)
+            for i in range(n)
+            for j in range(n)
+            if i != j and dist[i, j] < radius[i] + radius[j]
+        }
+        listed = _listed_pairs(nbrs)
+        assert touching and touching <= listed
+        cutoff, skin = neighbors.contact_cutoff(radius)
+        assert all(dist[i, j] < cutoff + 2 * skin for i, j in listed)
+        assert not bool(neighbors.overflowed(nbrs))
+        pos = pos + rng.normal(0.0, 0.1 * RADIUS, pos.shape)
+        nbrs = step(nbrs, jnp.asarray(pos))
+
+
+def test_overflow_is_flagged_when_particles_crowd():
+    pos = np.array(
+        [[0.0, 0, 0], [10 * RADIUS, 0, 0], [20 * RADIUS, 0, 0], [30 * RADIUS, 0, 0]]
+    )
+    nbrs = neighbors.allocate(np.full(4, RADIUS), pos)
+    assert neighbors.capacity(nbrs) == 1
+    crowded = np.array(
+        [[0.0, 0, 0], [1.9 * RADIUS, 0, 0], [0, 1.9 * RADIUS, 0], [0, 0, 1.9 * RADIUS]]
+    )
+    assert bool(
+        neighbors.overflowed(jax.jit(neighbors.update)(nbrs, jnp.asarray(crowded)))
+    )
+    big = neighbors.allocate(np.full(4, RADIUS), pos, capacity=3)
+    assert neighbors.capacity(big) == 3
+    assert not bool(neighbors.overflowed(neighbors.update(big, jnp.asarray(crowded))))
+
+
+def test_remap_history_matches_partners_across_slot_orders():
+    n = 5
+    old = jnp.asarray([[1, 3, 5], [0, 5, 5], [4, 5, 5], [0, 5, 5], [2, 5, 5]])
+    new = jnp.asarray(
+        [[3, 2, 1, 5], [5, 5, 5, 5], [4, 5, 5, 5], [0, 4, 5, 5], [3, 2, 5, 5]]
+    )
+    value = jnp.asarray(np.arange(15, dtype=float).reshape(n, 3)) + 1.0
+    vector = jnp.stack([value, -value, 2 * value], -1)
+    out = neighbors.remap_history(old, new, {"s": value, "v": vector})
+    expected = np.array(
+        [[2, 0, 1, 0], [0, 0, 0, 0], [7, 0, 0, 0], [10, 0, 0, 0], [0, 13, 0, 0]], float
+    )
+    np.testing.assert_array_equal(np.asarray(out["s"]), expected)
+    np.testing.assert_array_equal(np.asarray(out["v"])[..., 1], -expected)
+
+
+def _brute_force_linear(scene, pos, vel):
+    """Linear spring-dashpot contact forces by a plain double loop over all pairs."""
+    config, p = scene.config, scene.params
+    n = config.n_particles
+    bonded = {(int(i), int(j)) for i, j in zip(config.bond_i, config.bond_j)}
+    force = np.zeros((n, 3))
+    energy = 0.0
+    for i in range(n):
+        for j in range(n):
+            if i == j or (i, j) in bonded or (j, i) in bonded:
+                continue
+            sep = pos[j] - pos[i]
+            dist = np.linalg.norm(sep)
+            overlap = config.radius[i] + config.radius[j] - dist
+            if overlap <= 0:
+                continue
+            normal = sep / dist
+            c = 2 * float(p["damping"]) * np.sqrt(0.5 * MASS * float(p["kn"]))
+            magnitude = float(p["kn"]) * overlap - c * np.dot(vel[j] - vel[i], normal)
+            force[i] -= magnitude * normal
+            energy += 0.25 * float(p["kn"]) * overlap**2
+    return force, energy
+
+
+def test_contact_forces_match_brute_force_and_jit_matches_eager():
+    rng = np.random.default_rng(2)
+    n = 30
+    pos = rng.uniform(0.0, 0.06, (n, 3))
+    vel = rng.normal(0.0, 0.1, (n, 3))
+    scene = _scene(pos, contact="linear", friction=None, bonds=[(0, 1), (2, 5), (7, 3)])
+    params = jax.tree_util.tree_map(jnp.asarray, scene.params)
+    cstate = unbonded.init_contacts(scene.config, pos, jnp.float64)
+    mass = jnp.full(n, MASS)
+
+    def forces(p, v):
+        return unbonded.contact_forces(
+            scene.config, params, p, v, None, cstate, mass, jnp.asarray(1e-6)
+        )
+
+    eager = forces(jnp.asarray(pos), jnp.asarray(vel))
+    jitted = jax.jit(forces)(jnp.asarray(pos), jnp.asarray(vel))
+    reference, energy = _brute_force_linear(scene, pos, vel)
+    assert np.count_nonzero(np.abs(reference).sum(1)) > 5
+    np.testing.assert_allclose(np.asarray(eager[0]), reference, rtol=1e-12, atol=1e-12)
+    assert float(eager[4]) == pytest.approx(energy, rel=1e-12)
+    for x, y in zip(
+        jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted)
+    ):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-13, atol=1e-15)
+
+
+def _sliding_pair(spectator_speed: float):
+    """An oblique Hertz-MD collision of spheres 1 and 2, and a sphere 0 that flies
+    past (never touching: closest 2.2 R) into the list's reach of sphere 1, so that
+    the rebuilt list puts partner 2 in another slot of row 1."""
+    ref = np.array(
+        [[-2 * RADIUS, 2.2 * RADIUS, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 2 * RADIUS]]
+    )
+    vel = np.array([[spectator_speed, 0.0, 0.0], [0.0, 0.0, 0.5], [0.3, 0.0, -0.5]])
+    return _scene(ref, vel, youngs=1e9, damping=0.1, capacity=2)
+
+
+def test_contact_history_survives_rebuilds():
+    dt, n_steps = 2e-6, 120  # the contact lasts ~ 190 us
+    still = dshaft.run(_sliding_pair(0.0), n_steps=n_steps, dt=dt)
+    flying = dshaft.run(_sliding_pair(60.0), n_steps=n_steps, dt=dt)
+    idx_still = np.asarray(
+        neighbors.partner_index(still.final.state.contacts.neighbours)
+    )
+    idx_flying = np.asarray(
+        neighbors.partner_index(flying.final.state.contacts.neighbours)
+    )
+    assert list(idx_still[1]) == [2, 3]
+    assert list(idx_flying[1]) == [0, 2]  # rebuilt, partner 2 moved to slot 1
+    history = flying.final.state.contacts.history
+    assert np.max(np.abs(np.asarray(history["force"][1, 1]))) > 0.0  # in contact
+    assert float(history["reversed"][1, 1]) == 1.0  # MD reversal history in play
+    for name in ("position", "velocity", "angular_velocity"):
+        a = np.asarray(getattr(still.final, name))[1:]
+        b = np.asarray(getattr(flying.final, name))[1:]
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-15)
+    assert np.max(np.abs(np.asarray(still.final.angular_velocity))) > 1.0  # rad/s
+
+
+def test_overflow_recovered_identically_to_a_large_allocation():
+    dt, n_steps = 4e-5, 2500
+    auto = dshaft.run(_pile(0), n_steps=n_steps, dt=dt, sample_every=10)
+    large = dshaft.run(_pile(9), n_steps=n_steps, dt=dt, sample_every=10)
+    start = unbonded.init_contacts(
+        _pile(0).config, _pile(0).config.reference, jnp.float64
+    )
+    grown = auto.final.state.contacts
+    assert neighbors.capacity(grown.neighbours) > neighbors.capacity(start.neighbours)
+    assert not bool(neighbors.overflowed(grown.neighbours))
+    # The pile did crowd: more partners within the list's reach than first allocated,
+    # and the grown list holds every touching pair.
+    idx = np.asarray(neighbors.partner_index(grown.neighbours))
+    pos = np.asarray(auto.final.position)
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(10)
+    reach = sum(neighbors.contact_cutoff(np.full(10, RADIUS)))
+    assert (dist < reach).sum(1).max() > neighbors.capacity(start.neighbours)
+    touching = set(map(tuple, np.argwhere(dist < 2 * RADIUS)))
+    assert touching and touching <= {
+        (i, int(j)) for i in range(10) for j in idx[i] if j < 10
+    }
+    for name in ("position", "velocity", "angular_velocity"):
+        np.testing.assert_array_equal(
+            np.asarray(getattr(auto.final, name)),
+            np.asarray(getattr(large.final, name)),
+        )
+    for key in ("total", "dissipated", "elastic"):
+        np.testing.assert_array_equal(
+            np.asarray(auto.energy[key]), np.asarray(large.energy[key])
+        )
