@@ -14,6 +14,8 @@ def _values(value):
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise InputError(f"{value!r} is not a number") from None
+    if arr.size == 0:
+        raise InputError(f"{value!r} is empty; a number is needed")
     return arr
 
 
@@ -64,3 +66,15 @@ def unknown_keys(where: str, given, valid) -> None:
             close = difflib.get_close_matches(key, list(valid), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise InputError(f"unknown key {key!r} in {where}{hint}")
+
+
+def scalars(**values) -> None:
+    """Each value must be one finite real number (not a bool, string or sequence)."""
+    for name, value in values.items():
+        try:
+            ok = (not isinstance(value, (bool, str))
+                  and np.ndim(value) == 0 and np.isfinite(float(value)))
+        except (TypeError, ValueError, OverflowError):
+            ok = False
+        if not ok:
+            raise InputError(f"{name}={value!r} must be one finite number")
