@@ -345,10 +345,8 @@ def with_load(scene: Scene, kind: str, nodes, direction=(0.0, 0.0, -1.0),
 
 
 def _thermal_builders():
-    try:
-        from dshaft.thermal import scenes as thermal_scenes
-    except ImportError:  # the thermal model is optional while it is being built
-        return
+    from dshaft.thermal import scenes as thermal_scenes
+
     for name in thermal_scenes.__all__:
         globals()[name] = getattr(thermal_scenes, name)
         __all__.append(name)

@@ -44,13 +44,9 @@ def make_case(name: str, value: float, reference: float, unit: str, tolerance: f
 def producers():
     from dshaft import validation_cases
 
-    found = list(validation_cases.PRODUCERS)
-    try:
-        from dshaft.thermal import validation as thermal_validation
+    from dshaft.thermal import validation as thermal_validation
 
-        found += list(thermal_validation.PRODUCERS)
-    except ImportError:
-        pass
+    found = list(validation_cases.PRODUCERS) + list(thermal_validation.PRODUCERS)
     try:
         from calibration import validation as calibration_validation
     except ImportError:

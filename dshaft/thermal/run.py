@@ -1,0 +1,320 @@
+"""``run_thermal``: a thermal scene forward in time (what ``dshaft.run`` calls).
+
+The explicit heat map of ``network`` is integrated by diffrax: ``Euler`` on the term
+``increment(y, dt)/dt`` with ``StepTo`` at the step times (so each diffrax step is
+exactly one network step), ``SaveAt(ts=..., fn=observe)`` so only probes, the field
+extremes and the heat terms are recorded, and ``RecursiveCheckpointAdjoint`` for
+gradients. ``method="scan"`` runs the same map with a plain ``lax.scan`` (checkpointed
+the same way as ``dshaft.rollout``), for the overhead comparison in the benchmark.
+The run is split on the host into chunks, so Ctrl-C returns (and saves) the samples
+recorded so far, flagged ``interrupted``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import Any
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dshaft import checks
+from dshaft.errors import InputError
+from dshaft.thermal import network
+from dshaft.thermal.geometry import nearest_nodes
+from dshaft.timestep import concrete
+
+SAFETY = 0.95  # default step as a fraction of the monotonicity limit
+LIMIT_PEAK_C = 70.0
+LIMIT_DIFFERENCE_C = 20.0
+
+
+@dataclasses.dataclass
+class ThermalFinal:
+    """Last state: ``temperature`` (N,) degC, ``hydration`` (N,), ``position`` (N, 3) m
+    of the modelled nodes (flat C order of the grid), ``state`` the full grid state."""
+
+    temperature: Any
+    hydration: Any
+    position: Any
+    state: Any
+
+
+def _domain(config):
+    """(inside_fn, reflect_fn) of the full body, for probe placement."""
+    geo = config.dim("geometry")
+    eps = 1e-9
+    if geo == "slab":
+        th, per = config.dim("thickness"), config.dim("period")
+        return (lambda p: (p[:, 2] >= -eps) & (p[:, 2] <= th + eps),
+                lambda p: np.stack([p[:, 0] % per, p[:, 1] % per, p[:, 2]], 1))
+    absxy = lambda p: np.stack([np.abs(p[:, 0]), np.abs(p[:, 1]), p[:, 2]], 1)
+    if geo == "cylinder":
+        r, length = config.dim("radius"), config.dim("length")
+        return (lambda p: (np.hypot(p[:, 0], p[:, 1]) <= r + eps) & (p[:, 2] >= -eps)
+                & (p[:, 2] <= length + eps), absxy)
+    if geo == "shaft":
+        hw, bottom = config.dim("half_width"), config.dim("bottom")
+        return (lambda p: (np.abs(p[:, 0]) <= hw + eps) & (np.abs(p[:, 1]) <= hw + eps)
+                & (p[:, 2] >= bottom - eps) & (p[:, 2] <= eps), absxy)
+    per = 2 * config.grid.unit
+    return (lambda p: np.ones(len(p), bool),
+            lambda p: np.stack([p[:, 0] % per, p[:, 1] % per, p[:, 2] % per], 1))
+
+
+def default_probe(config):
+    geo = config.dim("geometry")
+    if geo == "slab":
+        return [(0.0, 0.0, config.dim("thickness") / 2)]
+    if geo == "cylinder":
+        return [(0.0, 0.0, config.dim("length") / 2)]
+    if geo == "shaft":
+        return [(0.0, 0.0, -config.dim("length") / 2)]
+    return [(0.0, 0.0, 0.0)]
+
+
+def probe_nodes(config, probes) -> np.ndarray:
+    """Flat grid indices of the nodes nearest to probe points (x, y, z) m."""
+    points = np.asarray(default_probe(config) if probes is None else probes, float)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise InputError(f"probes must be a list of (x, y, z) points, got shape "
+                         f"{points.shape}")
+    inside, reflect = _domain(config)
+    return nearest_nodes(config.grid, points, reflect, inside)
+
+
+def cage_probes(scene, cables: int = 4, cover: float = 0.075, every: float = 0.3):
+    """TIP-like sensor layout (ASTM D7949): ``cables`` wires spaced evenly round the
+    cage at radius R - cover, a reading every ``every`` m from the head to the toe.
+    Returns (n, 3) points, m (shaft scenes: z from 0 down to -length; cylinders: z
+    from 0 up to length)."""
+    config = scene.config
+    geo = config.dim("geometry")
+    if geo not in ("shaft", "cylinder"):
+        raise InputError(f"cage_probes needs a drilled_shaft or thermal_cylinder scene, "
+                         f"not {config.builder}")
+    if int(cables) != cables or cables < 1:
+        raise InputError(f"cables={cables!r} must be a positive integer")
+    radius, length = config.dim("radius"), config.dim("length")
+    checks.in_range("cover", cover, 0.0, radius, high_open=True)
+    checks.positive("every", every, "m")
+    depth = np.arange(0.0, length + 1e-9, every)
+    z = -depth if geo == "shaft" else depth
+    angles = 2 * np.pi * np.arange(int(cables)) / int(cables)
+    r = radius - cover
+    return np.array([(r * np.cos(a), r * np.sin(a), zz) for zz in z for a in angles])
+
+
+def make_observe(config, probe_idx: tuple):
+    idx = np.asarray(probe_idx, np.int64)
+    centre, surface = config.centre_nodes, config.surface_nodes
+    sym = config.symmetry_factor
+
+    def observe(params, geom, state):
+        # Indices are recorded as floats: diffrax pre-fills its outputs with inf.
+        temp = state.temperature.reshape(-1)
+        alpha = state.hydration
+        field = jnp.where(geom.peak.reshape(-1), temp, -jnp.inf)
+        out = {"time": state.time, "temperature": temp[idx],
+               "hydration": alpha.reshape(-1)[idx],
+               "peak": jnp.max(field), "peak_node": jnp.argmax(field).astype(temp.dtype),
+               "energy": {k: sym * getattr(state, k)
+                          for k in ("generated", "convected", "fixed", "stored")}}
+        if centre.size:
+            diff = temp[centre] - temp[surface]
+            out["difference"] = jnp.max(diff)
+            out["difference_pair"] = jnp.argmax(diff).astype(temp.dtype)
+        return out
+
+    return observe
+
+
+@functools.lru_cache(maxsize=64)
+def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method: str):
+    """jit(chunk)(params, geom, state, t0, dt) -> (observations, final state)."""
+    increment, step = network.stepper(config)
+    observe = make_observe(config, probe_idx)
+    n_steps = n_samples * n_sub
+
+    def chunk_diffrax(params, geom, state, t0, dt):
+        fields = network.prepare_fields(config, params, geom)
+
+        def vector_field(t, y, args):
+            inc = increment(*args, y, dt)
+            return jax.tree_util.tree_map(lambda a: a / dt, inc)
+
+        step_ts = t0 + dt * jnp.arange(n_steps + 1, dtype=dt.dtype)
+        saveat = diffrax.SaveAt(subs=[
+            diffrax.SubSaveAt(ts=step_ts[n_sub::n_sub],
+                              fn=lambda t, y, args: observe(args[0], args[1], y)),
+            diffrax.SubSaveAt(t1=True)])
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field), diffrax.Euler(), t0=step_ts[0],
+            t1=step_ts[-1], dt0=None, y0=state, args=(params, geom, fields), saveat=saveat,
+            stepsize_controller=diffrax.StepTo(ts=step_ts), max_steps=n_steps,
+            adjoint=diffrax.RecursiveCheckpointAdjoint(
+                checkpoints=max(1, math.isqrt(n_steps))),
+            throw=True)
+        obs, final = sol.ys
+        return obs, jax.tree_util.tree_map(lambda a: a[-1], final)
+
+    def chunk_scan(params, geom, state, t0, dt):
+        fields = network.prepare_fields(config, params, geom)
+
+        def one(s, _):
+            return step(params, geom, fields, s, dt), None
+
+        @jax.checkpoint
+        def sample(s, _):
+            s = jax.lax.scan(one, s, None, length=n_sub)[0]
+            return s, observe(params, geom, s)
+
+        final, obs = jax.lax.scan(sample, state, None, length=n_samples)
+        return obs, final
+
+    return jax.jit(chunk_diffrax if method == "diffrax" else chunk_scan)
+
+
+def _time_step(config, params, dt, interval):
+    h_crit = network.critical_dt(config, params)
+    if dt is None and h_crit is None:
+        raise InputError("dt=None needs concrete params to find the stability limit; "
+                         "give dt (s) when calling dshaft.run under jax.jit")
+    if dt is None:
+        if interval <= SAFETY * h_crit:  # record every step (e.g. dshaft.run's default)
+            return (SAFETY * h_crit if math.isfinite(h_crit) else interval), 1, h_crit
+        n_sub = max(1, math.ceil(interval / (SAFETY * h_crit) - 1e-9))
+        return interval / n_sub, n_sub, h_crit
+    checks.positive("dt", dt, "s")
+    network.check_dt(float(dt), h_crit)
+    n_sub = max(1, int(round(interval / float(dt))))
+    return float(dt), n_sub, h_crit
+
+
+def _chunks(n_samples, work_per_sample, target=2e8, max_chunks=50):
+    """Host chunk sizes (in samples) of about ``target`` site-steps each; equal sizes
+    where a divisor allows, so that a run compiles its chunk once."""
+    per = max(1, int(target // max(work_per_sample, 1)))
+    k0 = min(max_chunks, max(1, math.ceil(n_samples / per)))
+    for k in range(k0, min(n_samples, 4 * k0) + 1):
+        if n_samples % k == 0:
+            return [n_samples // k] * k
+    size = math.ceil(n_samples / k0)
+    sizes = [size] * (n_samples // size)
+    if n_samples % size:
+        sizes.append(n_samples % size)
+    return sizes
+
+
+def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
+                sample_every=3600.0, output=None, progress: bool = False,
+                method: str = "diffrax", **kwargs):
+    """Integrate a thermal scene; returns a ``dshaft.simulate.Result``.
+
+    duration (s) or n_steps; dt (s), None = 0.95 x the monotonicity limit, shortened
+    so that an integer number of steps fills ``sample_every`` (s, the recording
+    interval; an interval shorter than that step records every step); probes:
+    (x, y, z) points in metres (nearest lattice node; points of the full body are
+    mirrored into the modelled quarter). ``output``: HDF5 path,
+    written at the end or on Ctrl-C. method: "diffrax" (default) or "scan".
+    """
+    from dshaft.simulate import _progress, working_dtype
+
+    if kwargs:
+        checks.unknown_keys("dshaft.run arguments (thermal)", kwargs, [
+            "duration", "n_steps", "dt", "probes", "sample_every", "output",
+            "progress", "method"])
+    checks.choice("method", method, ("diffrax", "scan"))
+    checks.positive("sample_every", sample_every, "s")
+    config = scene.config
+    probe_idx = tuple(int(i) for i in probe_nodes(config, probes))
+    dt_used, n_sub, h_crit = _time_step(config, scene.params, dt, float(sample_every))
+    if (duration is None) == (n_steps is None):
+        raise InputError("give exactly one of duration (seconds) or n_steps")
+    if n_steps is not None:
+        if int(n_steps) != n_steps or n_steps < 1:
+            raise InputError(f"n_steps={n_steps!r} must be a positive integer")
+        duration = int(n_steps) * dt_used
+    checks.positive("duration", duration, "s")
+    n_samples = max(1, math.ceil(float(duration) / (dt_used * n_sub) - 1e-9))
+    dtype = working_dtype()
+    params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.params)
+    state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.state)
+    geom = network.device_geometry(config, dtype)
+    observe = make_observe(config, probe_idx)
+    records = [jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None],
+                                      observe(params, geom, state))]
+    dt_arr = jnp.asarray(dt_used, dtype)
+    bar = _progress(progress, n_samples)
+    interrupted = False
+    try:
+        for size in _chunks(n_samples, config.grid.node.size * n_sub):
+            fn = compiled_chunk(config, probe_idx, size, n_sub, method)
+            obs, state = fn(params, geom, state, state.time, dt_arr)
+            records.append(obs)
+            if bar is not None:
+                bar.update(size)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        if bar is not None:
+            bar.close()
+    result = _result(scene, params, records, state, probe_idx, dt_used, h_crit,
+                     n_sub, interrupted)
+    if output is not None:
+        result.save(output)
+    return result
+
+
+def _result(scene, params, records, state, probe_idx, dt, h_crit, n_sub, interrupted):
+    from dshaft.simulate import Result
+
+    config = scene.config
+    obs = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *records)
+    grid = config.grid
+    flat = np.flatnonzero(grid.node.reshape(-1))
+    positions = grid.positions().reshape(-1, 3)
+    alpha = state.hydration.reshape(-1)
+    final = ThermalFinal(temperature=state.temperature.reshape(-1)[flat],
+                         hydration=alpha[flat], position=positions[flat], state=state)
+    energy = dict(obs["energy"])
+    energy["boundary"] = energy["convected"] + energy["fixed"]
+    energy["balance_error"] = energy["stored"] - energy["generated"] - energy["boundary"]
+    probes = {"temperature": obs["temperature"], "hydration": obs["hydration"],
+              "points": positions[np.asarray(probe_idx, np.int64)]}
+    return Result(times=obs["time"], receivers={}, energy=energy, final=final, dt=dt,
+                  critical_dt=float("nan") if h_crit is None else h_crit, scene=scene, receiver_nodes={}, probes=probes,
+                  summary=summarize(config, obs, energy, positions, n_sub, dt),
+                  interrupted=interrupted)
+
+
+def summarize(config, obs, energy, positions, n_sub, dt) -> dict:
+    """Peak temperature (where/when), max centre-to-surface difference (when, depth),
+    the 70 C / 20 C flags and the relative heat-balance error."""
+    times = concrete(obs["time"])
+    peak = concrete(obs["peak"])
+    if times is None or peak is None:
+        return {}
+    k = int(np.argmax(peak))
+    node = int(concrete(obs["peak_node"])[k])
+    out = {"n_samples": int(times.size), "n_steps": int((times.size - 1) * n_sub),
+           "peak_temperature": float(peak[k]), "peak_time": float(times[k]),
+           "peak_position": positions[node].tolist(),
+           "exceeds_70C": bool(peak[k] > LIMIT_PEAK_C)}
+    if "difference" in obs:
+        diff = concrete(obs["difference"])
+        j = int(np.argmax(diff))
+        pair = int(concrete(obs["difference_pair"])[j])
+        out.update(max_difference=float(diff[j]), max_difference_time=float(times[j]),
+                   max_difference_z=float(positions[config.centre_nodes[pair], 2]),
+                   exceeds_20C=bool(diff[j] > LIMIT_DIFFERENCE_C))
+    stored = concrete(energy["stored"])
+    err = concrete(energy["balance_error"])
+    scale = max(float(np.max(np.abs(stored))), float(np.max(np.abs(
+        concrete(energy["generated"])))), 1e-300)
+    out["energy_balance_error"] = float(np.max(np.abs(err)) / scale)
+    return out
