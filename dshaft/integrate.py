@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dshaft import stencil
 from dshaft.contacts.bonds import bond_forces
 from dshaft.scene import MechConfig, MechState
 
@@ -91,7 +92,12 @@ def compute_forces(config: MechConfig, params, disp, vel, omega, state, dt) -> F
     elastic = jnp.zeros((), dtype)
     damping = None
     intact, shear, contacts = state.bond_intact, state.bond_shear, state.contacts
-    if config.n_bonds:
+    use_stencil = stencil.applicable(config) and stencil.supports(config, params)
+    if config.n_bonds and use_stencil:
+        # Regular lattice: slices on a dense grid instead of gathers (dshaft.stencil).
+        out = stencil.bond_forces(config, params, disp, vel, mass)
+        force, damping, elastic = force + out.force, out.damping, elastic + out.energy
+    elif config.n_bonds:
         out = bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt)
         force = force.at[config.bond_i].add(out.force_i)
         force = force.at[config.bond_j].add(-out.force_i)
