@@ -82,8 +82,19 @@ def driven_mask(config: MechConfig) -> np.ndarray:
     return mask
 
 
-def compute_forces(config: MechConfig, params, disp, vel, omega, state, dt) -> Forces:
-    """All internal and body forces at displacement ``disp``, velocity ``vel``."""
+def lazy_elastic(config: MechConfig, params) -> bool:
+    """Whether the step leaves the bond energy to ``energies`` (static): on the
+    stencil path it is a third of the step's cost and only samples need it."""
+    return bool(config.n_bonds) and stencil.applicable(config) and stencil.supports(
+        config, params)
+
+
+def compute_forces(config: MechConfig, params, disp, vel, omega, state, dt,
+                   elastic_energy: bool = True) -> Forces:
+    """All internal and body forces at displacement ``disp``, velocity ``vel``.
+
+    ``elastic_energy=False`` lets the stencil path skip the stored bond energy
+    (``elastic`` then holds NaN; ``energies`` recomputes it)."""
     dtype = disp.dtype
     mass = masses(config, params)
     force = jnp.zeros_like(disp)
@@ -95,8 +106,9 @@ def compute_forces(config: MechConfig, params, disp, vel, omega, state, dt) -> F
     use_stencil = stencil.applicable(config) and stencil.supports(config, params)
     if config.n_bonds and use_stencil:
         # Regular lattice: slices on a dense grid instead of gathers (dshaft.stencil).
-        out = stencil.bond_forces(config, params, disp, vel, mass)
-        force, damping, elastic = force + out.force, out.damping, elastic + out.energy
+        out = stencil.bond_forces(config, params, disp, vel, mass, energy=elastic_energy)
+        force, damping = force + out.force, out.damping
+        elastic = elastic + out.energy if elastic_energy else jnp.full((), jnp.nan, dtype)
     elif config.n_bonds:
         out = bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt)
         force = force.at[config.bond_i].add(out.force_i)
@@ -163,7 +175,8 @@ def make_step(config: MechConfig) -> Simulator:
             w_half = state.angular_velocity + 0.5 * dt * state.torque / inert
             w_half = jnp.where(driven[:, None], 0.0, w_half)
         # Forces at the new positions; dashpots see the half-step velocity.
-        f = compute_forces(config, params, disp, v_half, w_half, state, dt)
+        f = compute_forces(config, params, disp, v_half, w_half, state, dt,
+                           elastic_energy=not lazy_elastic(config, params))
         t_new = state.time + dt
         force = f.force
         work = jnp.zeros((), dtype)
@@ -222,14 +235,19 @@ def energies(config: MechConfig, params, state: MechState) -> dict:
     if config.gravity:
         z = jnp.asarray(config.reference[:, 2], dtype) + state.displacement[:, 2]
         gravitational = jnp.sum(mass * params["gravity"] * z)
+    elastic = state.elastic
+    if lazy_elastic(config, params):
+        # The stencil step does not store it (``make_step``): the same law at the
+        # same displacement, evaluated here only where it is observed.
+        elastic = stencil.elastic_energy(config, params, state.displacement)
     total = (
-        kinetic + rotational + state.elastic + gravitational + state.dissipated
+        kinetic + rotational + elastic + gravitational + state.dissipated
         - state.external_work
     )
     return {
         "kinetic": kinetic,
         "rotational": rotational,
-        "elastic": state.elastic,
+        "elastic": elastic,
         "gravitational": gravitational,
         "dissipated": state.dissipated,
         "external": state.external_work,

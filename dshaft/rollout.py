@@ -42,11 +42,14 @@ def _repeat(step, params, state, dt, n: int):
 def rollout(step, observe, params, state, n_samples: int, sample_every: int, dt):
     """(final state, stacked observations with leading axis n_samples)."""
 
-    @jax.checkpoint
     def sample(s, _):
         s = _repeat(step, params, s, dt, sample_every)
         return s, observe(params, s)
 
+    if n_samples > 1:
+        # Keep only the sample boundaries; with one sample this outer level would
+        # just recompute the whole forward pass once more under jax.grad.
+        sample = jax.checkpoint(sample)
     return jax.lax.scan(sample, state, None, length=n_samples)
 
 

@@ -19,6 +19,14 @@ rotations and no breakage, and (``supports``) when ``kn`` and ``damping`` are
 scalars (a per-bond array takes the generic path). Both are static decisions:
 they depend on the config and on parameter shapes only, so the compiled step
 holds one path or the other, never both.
+
+Cost (issue 5): a full block whose particles are in lexicographic site order (every
+``fcc_block``) maps to the grid by interleaving (``Layout.checker``), with no gather
+per step and no scatter in its transpose. The step leaves the stored energy to the
+observer (``elastic_energy``, called by ``integrate.energies``): it was a third of
+the step. Without dashpots the bond forces carry a hand-written reverse pass
+(``_spring_forces``), the same 12-slice stencil applied to the cotangent, instead of
+the autodiff transpose of every slice, pad and product.
 """
 
 from __future__ import annotations
@@ -61,6 +69,11 @@ class Layout(NamedTuple):
     occupied_padded: np.ndarray  # (Gx+2, Gy+2, Gz+2) 1.0 where a node sits
     unit: float  # half-cell edge d/sqrt2, m
     spacing: float  # rest length d, m
+    # Parity of x+y+z of the occupied sites when the particles are exactly those
+    # sites in lexicographic order (a full block, Gz even): then the (N, ...)
+    # particle array is the (Gx, Gy, Gz/2, ...) compact checkerboard and the grid
+    # is built by interleaving, with no gather. None: use the index tables.
+    checker: int | None = None
 
 
 class StencilOutput(NamedTuple):
@@ -154,7 +167,14 @@ def layout(config) -> Layout | None:
     particle_of_site[flat] = np.arange(len(q))
     flat = flat.astype(np.int32)
     occ_padded = _pad_np(occupied.astype(np.float64), periodic)
-    return Layout(shape, tuple(periodic), flat, particle_of_site, occ_padded, unit, d)
+    checker = None
+    parity = q.sum(1) % 2
+    if shape[2] % 2 == 0 and 2 * len(q) == n_sites:
+        # Every site of one parity is occupied; the order must be lexicographic.
+        if np.array_equal(flat, np.flatnonzero(occupied.ravel())):
+            checker = int(parity[0])
+    return Layout(shape, tuple(periodic), flat, particle_of_site, occ_padded, unit, d,
+                  checker)
 
 
 def _pad_np(x, periodic):
@@ -168,14 +188,33 @@ def _pad_np(x, periodic):
 def _pad(x, periodic):
     """Pad the three leading (grid) axes by one site, wrapping periodic axes."""
     for k in range(3):
-        width = [(0, 0)] * x.ndim
-        width[k] = (1, 1)
-        x = jnp.pad(x, width, mode="wrap" if periodic[k] else "constant")
-    return x
+        if periodic[k]:
+            width = [(0, 0)] * x.ndim
+            width[k] = (1, 1)
+            x = jnp.pad(x, width, mode="wrap")
+    # One constant pad for all the other axes (one pass over the grid, not three).
+    width = [(0, 0) if k >= 3 or periodic[k] else (1, 1) for k in range(x.ndim)]
+    return jnp.pad(x, width) if any(w != (0, 0) for w in width) else x
+
+
+def _even_columns(lay: Layout):
+    """(Gx, Gy, 1) bool: columns whose occupied sites have even z (checker layout)."""
+    gx, gy, _ = lay.shape
+    xy = np.add.outer(np.arange(gx), np.arange(gy))
+    return ((lay.checker - xy) % 2 == 0)[:, :, None]
 
 
 def to_grid(lay: Layout, values):
     """(N, ...) particle values -> (Gx, Gy, Gz, ...) grid, zeros on empty sites."""
+    if lay.checker is not None:
+        # Interleave the compact checkerboard with zeros: no gather (and no
+        # scatter in its transpose under jax.grad).
+        gx, gy, gz = lay.shape
+        rest = values.shape[1:]
+        compact = values.reshape((gx, gy, gz // 2) + rest)
+        mask = _even_columns(lay).reshape((gx, gy, 1) + (1,) * len(rest))
+        pairs = [jnp.where(mask, compact, 0), jnp.where(mask, 0, compact)]
+        return jnp.stack(pairs, axis=3).reshape(lay.shape + rest)
     pad = jnp.zeros((1,) + values.shape[1:], values.dtype)
     grid = jnp.concatenate([values, pad])[lay.particle_of_site]
     return grid.reshape(lay.shape + values.shape[1:])
@@ -183,19 +222,128 @@ def to_grid(lay: Layout, values):
 
 def from_grid(lay: Layout, grid):
     """(Gx, Gy, Gz, ...) grid -> (N, ...) particle values."""
+    if lay.checker is not None:
+        gx, gy, gz = lay.shape
+        rest = grid.shape[3:]
+        pairs = grid.reshape((gx, gy, gz // 2, 2) + rest)
+        mask = _even_columns(lay).reshape((gx, gy, 1) + (1,) * len(rest))
+        compact = jnp.where(mask, pairs[:, :, :, 0], pairs[:, :, :, 1])
+        return compact.reshape((-1,) + rest)
     flat = grid.reshape((-1,) + grid.shape[3:])
     return flat[lay.site_of_particle]
 
 
-def bond_forces(config, params, disp, vel, mass) -> StencilOutput:
+def elastic_energy(config, params, disp) -> jax.Array:
+    """Stored bond energy, J, at displacement ``disp`` (N, 3): the ``energy`` of
+    ``bond_forces`` alone (the step leaves it to the observer, see
+    ``integrate.energies``), each bond counted once (the first six offsets)."""
+    lay = layout(config)
+    dtype = disp.dtype
+    kn = jnp.asarray(params["kn"], dtype)
+    inner = tuple(slice(1, 1 + n) for n in lay.shape)
+    u = [_pad(to_grid(lay, disp[:, c]), lay.periodic) for c in range(3)]
+    u_here = [x[inner] for x in u]
+    occ_pad = jnp.asarray(lay.occupied_padded, dtype)
+    energy = jnp.zeros(lay.shape, dtype)
+    for v in NEIGHBOUR_VECTORS[:6]:
+        sl = tuple(slice(1 + v[k], 1 + v[k] + n) for k, n in enumerate(lay.shape))
+        ref = [float(v[c] * lay.unit) for c in range(3)]
+        du = [u[c][sl] - u_here[c] for c in range(3)]
+        sep = [du[c] + ref[c] for c in range(3)]
+        sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
+        dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
+        stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
+        overlap = -stretch / (dist + lay.spacing)
+        energy = energy + occ_pad[sl] * overlap * overlap
+    return 0.5 * kn * jnp.sum(energy)
+
+
+def _offsets(lay: Layout, v):
+    """The shifted slice of the padded grid that holds the neighbour at offset v,
+    and the rest separation v * a/2 as three floats."""
+    sl = tuple(slice(1 + v[k], 1 + v[k] + n) for k, n in enumerate(lay.shape))
+    return sl, [float(v[c] * lay.unit) for c in range(3)]
+
+
+def _spring_geometry(lay: Layout, u, u_here, sl, ref):
+    """sep (3 grids), dist, overlap of the bond at one offset (as ``bond_forces``)."""
+    du = [u[c][sl] - u_here[c] for c in range(3)]
+    sep = [du[c] + ref[c] for c in range(3)]
+    sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
+    dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
+    stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
+    return sep, dist, -stretch / (dist + lay.spacing)
+
+
+def _spring_forces(lay: Layout, occ_pad, kn, grid_u):
+    """Spring bond forces (3 grids) from displacement grids, with a hand-written
+    reverse pass: the transpose of the bond law is the same 12-slice stencil
+    applied to the cotangent (the bond stiffness matrices are symmetric), one
+    pass instead of the autodiff transpose of every slice and product."""
+    inner = tuple(slice(1, 1 + n) for n in lay.shape)
+
+    def forward(kn, grid_u, occ_pad):
+        u = [_pad(x, lay.periodic) for x in grid_u]
+        u_here = [x[inner] for x in u]
+        force = [jnp.zeros(lay.shape, kn.dtype) for _ in range(3)]
+        for v in NEIGHBOUR_VECTORS:
+            sl, ref = _offsets(lay, v)
+            du = [u[c][sl] - u_here[c] for c in range(3)]
+            sep = [du[c] + ref[c] for c in range(3)]
+            sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
+            dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
+            stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
+            # kn * overlap / dist with overlap = -stretch / (dist + d): one division.
+            scale = (-kn) * stretch * occ_pad[sl] / (dist * (dist + lay.spacing))
+            force = [force[c] - scale * sep[c] for c in range(3)]
+        return tuple(force)
+
+    # Every array goes in as an argument: a custom_vjp must not close over tracers.
+    @jax.custom_vjp
+    def springs(kn, grid_u, occ_pad):
+        return forward(kn, grid_u, occ_pad)
+
+    def fwd(kn, grid_u, occ_pad):
+        return forward(kn, grid_u, occ_pad), (kn, grid_u, occ_pad)
+
+    def bwd(res, g):
+        # f_s = sum_v phi(sep_v), sep_v = u_{s+v} - u_s + e_v, phi(-sep) = -phi(sep):
+        # u_bar_s = sum_v K_v (g_{s+v} - g_s), K = kn [(1 - d/r) I + d sep sep^T / r^3].
+        kn, grid_u, occ_pad = res
+        u = [_pad(x, lay.periodic) for x in grid_u]
+        u_here = [x[inner] for x in u]
+        gp = [_pad(x, lay.periodic) for x in g]
+        u_bar = [jnp.zeros(lay.shape, kn.dtype) for _ in range(3)]
+        kn_bar = jnp.zeros(lay.shape, kn.dtype)
+        for v in NEIGHBOUR_VECTORS:
+            sl, ref = _offsets(lay, v)
+            sep, dist, overlap = _spring_geometry(lay, u, u_here, sl, ref)
+            bonded = occ_pad[sl]
+            dg = [gp[c][sl] - g[c] for c in range(3)]
+            sep_dg = sep[0] * dg[0] + sep[1] * dg[1] + sep[2] * dg[2]
+            iso = -overlap * bonded / dist  # 1 - d/r, in the cancellation-free form
+            aniso = lay.spacing * bonded * sep_dg / (dist * dist * dist)
+            u_bar = [u_bar[c] + iso * dg[c] + aniso * sep[c] for c in range(3)]
+            sep_g = sep[0] * g[0] + sep[1] * g[1] + sep[2] * g[2]
+            kn_bar = kn_bar + iso * sep_g  # f / kn . g
+        u_bar = tuple(kn * x for x in u_bar)
+        return jnp.sum(kn_bar).astype(kn.dtype), u_bar, jnp.zeros_like(occ_pad)
+
+    springs.defvjp(fwd, bwd)
+    return springs(kn, tuple(grid_u), occ_pad)
+
+
+def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> StencilOutput:
     """Total bond force per particle, (N, 3), its dashpot part and the stored energy.
 
     ``disp``/``vel`` (N, 3) m and m/s from the reference lattice; ``mass`` (N,) kg.
     Agrees with ``bonds.bond_forces`` summed over bonds to round-off. Each Cartesian
     component is its own (Gx, Gy, Gz) grid, so that the innermost axis (z) is
     contiguous and the 12 slices vectorise. Dashpots are traced only when
-    ``config.dashpots``.
+    ``config.dashpots``. ``energy=False`` leaves the energy out (``energy`` is then
+    None): it costs about a third of the step and ``elastic_energy`` gives it.
     """
+    want_energy = energy
     lay = layout(config)
     dtype = disp.dtype
     kn = jnp.asarray(params["kn"], dtype)
@@ -208,6 +356,13 @@ def bond_forces(config, params, disp, vel, mass) -> StencilOutput:
     u_here = [x[inner] for x in u]
     occ_pad = jnp.asarray(lay.occupied_padded, dtype)
     dashpots = getattr(config, "dashpots", True)
+    if not dashpots:
+        # Springs only: the kernel with the hand-written reverse pass.
+        force = _spring_forces(lay, jnp.asarray(lay.occupied_padded, dtype), kn,
+                               [to_grid(lay, disp[:, c]) for c in range(3)])
+        total = jnp.stack([from_grid(lay, f) for f in force], axis=-1)
+        e_total = elastic_energy(config, params, disp) if want_energy else None
+        return StencilOutput(total, None, e_total)
     if dashpots:
         zeta = jnp.asarray(params["damping"], dtype)
         w = [padded(vel[:, c]) for c in range(3)]
@@ -248,9 +403,9 @@ def bond_forces(config, params, disp, vel, mass) -> StencilOutput:
             damp = [damp[c] - d_scale * sep[c] for c in range(3)]
         # Phase 3: force on this site, -N n; each bond is seen from both ends.
         force = [force[c] - scale * sep[c] for c in range(3)]
-        if index < 6:  # the first six offsets list every bond once
+        if want_energy and index < 6:  # the first six offsets list every bond once
             energy = energy + bonded * overlap * overlap
-    e_total = 0.5 * kn * jnp.sum(energy)
+    e_total = 0.5 * kn * jnp.sum(energy) if want_energy else None
     damping = None
     if dashpots:
         force = [force[c] + damp[c] for c in range(3)]

@@ -128,3 +128,47 @@ def test_step_compiles_once_and_has_no_scatter():
         fresh = jax.jit(lambda p, s, h: step(p, s, h))  # a new trace, not the cache
         generic = fresh.lower(params, state, jnp.asarray(1e-6)).as_text()
     assert "scatter" in generic
+
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, False, True)])
+def test_spring_reverse_pass_matches_generic(periodic):
+    # The springs-only kernel has a hand-written VJP; it must agree with autodiff
+    # of the generic bond law, for kn and for the displacements.
+    scene = scenes.fcc_block(cells=(4, 2, 4), spacing=0.05, kn=1e7, periodic=periodic)
+    assert not scene.config.dashpots and stencil.applicable(scene.config)
+    rng = np.random.default_rng(4)
+    disp = jnp.asarray(rng.normal(0, 1e-3, scene.state.displacement.shape))
+    weight = jnp.asarray(rng.normal(0, 1, disp.shape))
+    params = _cast(scene.params, jnp.float64)
+    state = _cast(scene.state, jnp.float64)
+
+    def loss(kn, d):
+        p = dict(params, kn=kn)
+        f = integrate.compute_forces(scene.config, p, d, d, None, state, 1e-5)
+        return jnp.sum(weight * f.force) + f.elastic
+
+    fast = jax.jit(jax.grad(loss, (0, 1)))(params["kn"], disp)
+    with stencil.disabled():
+        slow = jax.jit(jax.grad(loss, (0, 1)))(params["kn"], disp)
+    np.testing.assert_allclose(fast[0], slow[0], rtol=1e-12)
+    np.testing.assert_allclose(fast[1], slow[1], rtol=0,
+                               atol=1e-12 * float(jnp.abs(slow[1]).max()))
+
+
+def test_gradient_through_a_run_matches_generic():
+    scene = scenes.fcc_block(cells=(2, 2, 3), spacing=0.1, kn=1e6, fixed="bottom")
+    scene = scenes.with_load(scene, "half_sine", "top", direction=(0, 0, -1),
+                             amplitude=1.0, duration=2e-3)
+
+    def loss(kn):
+        res = dshaft.run(scene.with_params(kn=kn), n_steps=60, dt=5e-5,
+                         receivers={"velocity": [0]}, sample_every=20)
+        return jnp.sum(res.final.displacement**2) + res.energy["elastic"][-1]
+
+    fast = jax.value_and_grad(loss)(1e6)
+    simulate.simulator.cache_clear()
+    with stencil.disabled():
+        slow = jax.value_and_grad(loss)(1e6)
+    simulate.simulator.cache_clear()
+    np.testing.assert_allclose(fast[0], slow[0], rtol=1e-10)
+    np.testing.assert_allclose(fast[1], slow[1], rtol=1e-9)
