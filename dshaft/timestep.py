@@ -6,7 +6,7 @@ of ``M^-1 K`` over translations and rotations and ``zeta`` the damping ratio of 
 mode. ``K`` is assembled from every pair that can carry force: bonds with their
 (k_n, k_s) and, for unbonded contacts, the pairs within reach with their linear
 stiffness or, for Hertz, the tangent stiffness at the largest overlap the initial
-kinetic energy can produce. ``omega_max`` comes from power iteration, checked
+kinetic energy can produce. ``omega_max`` comes from Lanczos iteration, checked
 against the 1D chain's exact ``h_crit = sqrt(m/k)`` in the tests.
 """
 
@@ -81,8 +81,8 @@ def _contact_pairs(config, params, mass, velocity):
     return i, j, unit, kn, ks
 
 
-def omega_max(config, params, velocity=None, iterations: int = 300, seed: int = 0):
-    """Largest natural frequency (rad/s) by power iteration on M^-1/2 K M^-1/2.
+def omega_max(config, params, velocity=None, iterations: int = 80, seed: int = 0):
+    """Largest natural frequency (rad/s) by Lanczos iteration on M^-1/2 K M^-1/2.
 
     ``velocity`` (N, 3), the initial velocities, sizes the Hertz overlap estimate.
     """
@@ -97,6 +97,15 @@ def omega_max(config, params, velocity=None, iterations: int = 300, seed: int = 
     u = rng.standard_normal((config.n_particles, 3)) * free[:, None]
     w = rng.standard_normal((config.n_particles, 3)) * free[:, None] if rot else None
 
+    n_nodes = config.n_particles
+
+    def scatter(index, values):
+        # Sum rows of ``values`` into their nodes (np.add.at is ~50x slower).
+        return np.stack(
+            [np.bincount(index, weights=values[:, k], minlength=n_nodes) for k in range(3)],
+            axis=1,
+        )
+
     def apply(u, w):
         du = u * scale_u[:, None]
         delta = du[j] - du[i]
@@ -107,34 +116,52 @@ def omega_max(config, params, velocity=None, iterations: int = 300, seed: int = 
             )
         dn = np.sum(delta * n, 1, keepdims=True)
         f = kn[:, None] * dn * n + ks[:, None] * (delta - dn * n)  # force on i
-        out_u = np.zeros_like(u)
-        np.add.at(out_u, i, -f)
-        np.add.at(out_u, j, f)
-        out_u = out_u * scale_u[:, None] * free[:, None]
+        out_u = (scatter(j, f) - scatter(i, f)) * scale_u[:, None] * free[:, None]
         out_w = None
         if rot:
             ft = ks[:, None] * (delta - dn * n)
-            out_w = np.zeros_like(w)
-            np.add.at(out_w, i, -np.cross(radius[i, None] * n, ft))
-            np.add.at(out_w, j, -np.cross(radius[j, None] * n, ft))
+            out_w = -(
+                scatter(i, np.cross(radius[i, None] * n, ft))
+                + scatter(j, np.cross(radius[j, None] * n, ft))
+            )
             out_w = out_w * scale_w[:, None] * free[:, None]
         return out_u, out_w
 
+    # Lanczos on the symmetric operator: its largest Ritz value converges to
+    # lambda_max in a few dozen products where plain power iteration needs
+    # hundreds (the top of a lattice's spectrum is dense).
+    size = u.size
+
+    def flat_apply(x):
+        xu = x[:size].reshape(u.shape)
+        xw = x[size:].reshape(u.shape) if rot else None
+        ku, kw = apply(xu, xw)
+        return np.concatenate([ku.ravel(), kw.ravel()]) if rot else ku.ravel()
+
+    q = np.concatenate([u.ravel(), w.ravel()]) if rot else u.ravel()
+    norm = np.linalg.norm(q)
+    if norm == 0:
+        return 0.0
+    q = q / norm
+    q_prev = np.zeros_like(q)
+    alphas, betas = [], []
+    beta = 0.0
     lam = 0.0
-    for _ in range(iterations):
-        norm = np.sqrt(np.sum(u**2) + (np.sum(w**2) if rot else 0.0))
-        if norm == 0:
-            return 0.0
-        u = u / norm
-        w = w / norm if rot else None
-        ku, kw = apply(u, w)
-        lam_new = np.sum(u * ku) + (np.sum(w * kw) if rot else 0.0)
-        u, w = ku, kw
-        if abs(lam_new - lam) <= 1e-6 * abs(lam_new):
-            lam = lam_new
+    for k in range(iterations):
+        z = flat_apply(q) - beta * q_prev
+        alpha = float(q @ z)
+        z -= alpha * q
+        alphas.append(alpha)
+        beta = float(np.linalg.norm(z))
+        ritz = np.linalg.eigvalsh(
+            np.diag(alphas) + np.diag(betas, 1) + np.diag(betas, -1)
+        )[-1]
+        if beta <= 1e-12 * abs(alpha) or (k > 5 and abs(ritz - lam) <= 1e-7 * ritz):
+            lam = ritz
             break
-        lam = lam_new
-    # Power iteration approaches from below; a 2 % margin covers the rest.
+        lam = ritz
+        betas.append(beta)
+        q_prev, q = q, z / beta
     return float(np.sqrt(max(lam, 0.0)) * 1.02)
 
 
@@ -149,8 +176,34 @@ def modal_damping_ratio(config, params, omega, velocity=None) -> float:
     return float(np.max(c_over_k) * omega / 2.0)
 
 
+_CACHE: dict = {}
+
+
+def _key(config, params, velocity):
+    parts = [hash(config)]
+    for name in ("mass", "kn", "ks", "damping", "youngs", "poisson", "gravity"):
+        if name in params:
+            parts.append(np.asarray(concrete(params[name])).tobytes())
+    if config.contact == "hertz" and velocity is not None:
+        parts.append(np.asarray(concrete(velocity)).tobytes())
+    return tuple(parts)
+
+
 def critical_time_step(config, params, velocity=None) -> float:
-    """h_crit of the central-difference scheme for this scene, seconds."""
+    """h_crit of the central-difference scheme for this scene, seconds.
+
+    Cached per scene layout and parameter values (the estimate costs a few hundred
+    sparse products)."""
+    key = _key(config, params, velocity)
+    if key in _CACHE:
+        return _CACHE[key]
+    if len(_CACHE) > 256:
+        _CACHE.clear()
+    _CACHE[key] = _critical_time_step(config, params, velocity)
+    return _CACHE[key]
+
+
+def _critical_time_step(config, params, velocity) -> float:
     omega = omega_max(config, params, velocity)
     if omega == 0.0:
         return float("inf")
