@@ -7,6 +7,7 @@ iterations) and 5.9 (the 100-ball chain's accelerations against time and distanc
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 
 import dshaft
@@ -42,14 +43,18 @@ def stack_cases(fast: bool, plots) -> list[dict]:
     adaptive = dshaft.relax(scene, method="adaptive", tol=1e-8, track=[8])
     cases.append(make_case("stack_static_top", adaptive.position[8, 2], exact_top, "m",
                            1e-6, note="adaptive DR to residual 1e-8; 8 - 36 m g / kn"))
+    # float32 positions put a floor near 1e-5 under the residual of unbonded
+    # contacts (overlaps from absolute positions), so float32 compares at 1e-4.
+    tol = 1e-6 if jax.config.jax_enable_x64 else 1e-4
     viscous = dshaft.relax(dshaft.scenes.ball_stack(restitution=0.2, **STACK),
-                           method="viscous", tol=1e-6, track=[8])
-    adaptive6 = dshaft.relax(scene, method="adaptive", tol=1e-6, track=[8])
+                           method="viscous", tol=tol, track=[8])
+    adaptive6 = dshaft.relax(scene, method="adaptive", tol=tol, track=[8])
     ratio = viscous.iterations / max(adaptive6.iterations, 1)
+    ok = ratio >= 3.0 and viscous.converged and adaptive6.converged
     cases.append(make_case(
-        "stack_dr_speedup", ratio, 3.0, "1", 0.0, rel_error=0.0, passed=ratio >= 3.0,
+        "stack_dr_speedup", ratio, 3.0, "1", 0.0, rel_error=0.0, passed=ok,
         note=f"viscous e=0.2: {viscous.iterations} it, adaptive: "
-             f"{adaptive6.iterations} it, both to residual 1e-6; pass: ratio >= 3"))
+             f"{adaptive6.iterations} it, both to residual {tol:g}; pass: ratio >= 3"))
     if plots:
         plt = _plt()
         fig, ax = plt.subplots(figsize=(6, 3.5))
