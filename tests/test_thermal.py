@@ -247,3 +247,13 @@ def test_default_sampling_records_every_stable_step():
     res = dshaft.run(scene, duration=4 * 3600.0)  # dshaft.run's sample_every=1
     assert res.dt == pytest.approx(thermal_run.SAFETY * res.critical_dt)
     assert len(res.times) == math.ceil(4 * 3600.0 / res.dt - 1e-9) + 1
+
+
+def test_unknown_mix_and_soil_keywords_suggest_the_closest_name():
+    import dshaft
+    from dshaft import thermal
+
+    with pytest.raises(dshaft.InputError, match="did you mean 'binder'"):
+        thermal.Mix(bindr=400.0)
+    with pytest.raises(dshaft.InputError, match="did you mean 'conductivity'"):
+        thermal.Soil(conductivty=1.5)

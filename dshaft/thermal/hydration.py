@@ -17,6 +17,7 @@ ACI Mater. J. 101(1); van Breugel (1997) for the specific heat. PHYSICS.md secti
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax.numpy as jnp
@@ -28,6 +29,21 @@ GAS_CONSTANT = 8.314  # J/(mol K)
 KELVIN = 273.15
 
 
+def _strict_keywords(cls):
+    """Unknown keyword arguments raise InputError with the closest valid name."""
+    init = cls.__init__
+    names = [f.name for f in dataclasses.fields(cls)]
+
+    @functools.wraps(init)
+    def __init__(self, *args, **kwargs):
+        checks.unknown_keys(cls.__name__, kwargs, names)
+        init(self, *args, **kwargs)
+
+    cls.__init__ = __init__
+    return cls
+
+
+@_strict_keywords
 @dataclasses.dataclass(frozen=True)
 class Mix:
     """A concrete mix and the hydration parameters derived from it.
@@ -171,6 +187,7 @@ def van_breugel_rho_c(alpha, temperature_c, masses: dict, c_cement, c_aggregate,
             + masses["aggregate"] * c_aggregate + masses["water"] * c_water)
 
 
+@_strict_keywords
 @dataclasses.dataclass(frozen=True)
 class Soil:
     """The ground around a shaft.
