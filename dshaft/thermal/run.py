@@ -134,14 +134,19 @@ def make_observe(config, probe_idx: tuple):
 
 
 @functools.lru_cache(maxsize=64)
-def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method: str):
-    """jit(chunk)(params, geom, state, t0, dt) -> (observations, final state)."""
-    increment, step = network.stepper(config)
+def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method: str,
+                   box=None):
+    """jit(chunk)(params, geom, state, t0, dt) -> (observations, final state).
+
+    box: the static grid box hydration is computed in (None = the nominal
+    ``network.hydration_box``, see ``network.run_box``)."""
+    increment, step = network.stepper(config, box)
     observe = make_observe(config, probe_idx)
     n_steps = n_samples * n_sub
 
     def chunk_diffrax(params, geom, state, t0, dt):
-        fields = network.prepare_fields(config, params, geom)
+        fields = network.with_conductances(
+            config, params, network.prepare_fields(config, params, geom), state)
 
         def vector_field(t, y, args):
             inc = increment(*args, y, dt)
@@ -163,7 +168,8 @@ def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method:
         return obs, jax.tree_util.tree_map(lambda a: a[-1], final)
 
     def chunk_scan(params, geom, state, t0, dt):
-        fields = network.prepare_fields(config, params, geom)
+        fields = network.with_conductances(
+            config, params, network.prepare_fields(config, params, geom), state)
 
         def one(s, _):
             return step(params, geom, fields, s, dt), None
@@ -245,6 +251,7 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.params)
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.state)
     geom = network.device_geometry(config, dtype)
+    box = network.run_box(config, scene.params)
     observe = make_observe(config, probe_idx)
     records = [jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None],
                                       observe(params, geom, state))]
@@ -253,7 +260,9 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     interrupted = False
     try:
         for size in _chunks(n_samples, config.grid.node.size * n_sub):
-            fn = compiled_chunk(config, probe_idx, size, n_sub, method)
+            # (box only when given: the lru_cache keys on the arguments as passed)
+            fn = compiled_chunk(config, probe_idx, size, n_sub, method,
+                                *(() if box is None else (box,)))
             obs, state = fn(params, geom, state, state.time, dt_arr)
             records.append(obs)
             if bar is not None:
