@@ -258,10 +258,8 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, receivers=None,
     dt_arr = jnp.asarray(dt_used, dtype)
     first = observe(params, state)
     records = [jax.tree_util.tree_map(lambda x: x[None], first)]
-    interrupted = False
-    bar = _progress(progress, n_samples)
     extra = 0
-    try:
+    with HostLoop(progress, n_samples) as loop:
         for size in _host_chunks(n_samples, config.n_particles, every):
             start = state
             while True:
@@ -297,14 +295,8 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, receivers=None,
                 )
             records.append(obs)
             state = new_state
-            if bar is not None:
-                bar.update(size)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if bar is not None:
-            bar.close()
-    result = _result(scene, records, dt_used, h_crit, state, spec, interrupted)
+            loop.update(size)
+    result = _result(scene, records, dt_used, h_crit, state, spec, loop.interrupted)
     if output is not None:
         result.save(output)
     return result
@@ -316,12 +308,36 @@ def neighbors_capacity(state) -> int:
     return neighbors.capacity(state.contacts.neighbours)
 
 
-def _progress(enabled, total):
-    if not enabled:
-        return None
-    from tqdm import tqdm
+class HostLoop:
+    """The host side of a chunked run: an optional progress bar, and Ctrl-C.
 
-    return tqdm(total=total, unit="sample")
+    ``with HostLoop(progress, total) as loop: ... loop.update(n)``; a
+    KeyboardInterrupt inside the block ends it quietly with ``loop.interrupted``
+    set, so that the caller keeps (and saves) what was recorded.
+    """
+
+    def __init__(self, enabled: bool, total: int):
+        self.interrupted = False
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="sample")
+
+    def update(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if self.bar is not None:
+            self.bar.close()
+        if exc_type is KeyboardInterrupt:
+            self.interrupted = True
+            return True
+        return False
 
 
 def _result(scene, records, dt, h_crit, state: MechState, spec, interrupted) -> Result:

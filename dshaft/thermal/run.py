@@ -228,7 +228,7 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     mirrored into the modelled quarter). ``output``: HDF5 path,
     written at the end or on Ctrl-C. method: "diffrax" (default) or "scan".
     """
-    from dshaft.simulate import _progress, working_dtype
+    from dshaft.simulate import HostLoop, working_dtype
 
     if kwargs:
         checks.unknown_keys("dshaft.run arguments (thermal)", kwargs, [
@@ -256,24 +256,16 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     records = [jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None],
                                       observe(params, geom, state))]
     dt_arr = jnp.asarray(dt_used, dtype)
-    bar = _progress(progress, n_samples)
-    interrupted = False
-    try:
+    with HostLoop(progress, n_samples) as loop:
         for size in _chunks(n_samples, config.grid.node.size * n_sub):
             # (box only when given: the lru_cache keys on the arguments as passed)
             fn = compiled_chunk(config, probe_idx, size, n_sub, method,
                                 *(() if box is None else (box,)))
             obs, state = fn(params, geom, state, state.time, dt_arr)
             records.append(obs)
-            if bar is not None:
-                bar.update(size)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        if bar is not None:
-            bar.close()
+            loop.update(size)
     result = _result(scene, params, records, state, probe_idx, dt_used, h_crit,
-                     n_sub, interrupted)
+                     n_sub, loop.interrupted)
     if output is not None:
         result.save(output)
     return result
