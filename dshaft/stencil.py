@@ -246,14 +246,8 @@ def elastic_energy(config, params, disp) -> jax.Array:
     occ_pad = jnp.asarray(lay.occupied_padded, dtype)
     energy = jnp.zeros(lay.shape, dtype)
     for v in NEIGHBOUR_VECTORS[:6]:
-        sl = tuple(slice(1 + v[k], 1 + v[k] + n) for k, n in enumerate(lay.shape))
-        ref = [float(v[c] * lay.unit) for c in range(3)]
-        du = [u[c][sl] - u_here[c] for c in range(3)]
-        sep = [du[c] + ref[c] for c in range(3)]
-        sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
-        dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
-        stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
-        overlap = -stretch / (dist + lay.spacing)
+        sl, ref = _offsets(lay, v)
+        _, _, overlap = _spring_geometry(lay, u, u_here, sl, ref)
         energy = energy + occ_pad[sl] * overlap * overlap
     return 0.5 * kn * jnp.sum(energy)
 
@@ -379,17 +373,9 @@ def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> Stencil
     energy = jnp.zeros(lay.shape, dtype)
     for index, v in enumerate(NEIGHBOUR_VECTORS):
         # Phase 1: the neighbour at offset v, read as a shifted slice.
-        sl = tuple(slice(1 + v[k], 1 + v[k] + n) for k, n in enumerate(lay.shape))
+        sl, ref = _offsets(lay, v)
+        sep, dist, overlap = _spring_geometry(lay, u, u_here, sl, ref)
         bonded = occ_pad[sl]
-        ref = [float(v[c] * lay.unit) for c in range(3)]
-        du = [u[c][sl] - u_here[c] for c in range(3)]
-        sep = [du[c] + ref[c] for c in range(3)]
-        sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
-        dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
-        # The stretch from the relative displacement alone (as bonds.py): no
-        # cancellation of |e0 + du| - |e0| in float32.
-        stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
-        overlap = -stretch / (dist + lay.spacing)
         # Phase 2: the normal force k eps (+ C v_approach) of the bond (5.26, 5.28).
         scale = kn * overlap * bonded / dist
         if dashpots:
