@@ -11,7 +11,8 @@ import pytest
 import dshaft
 from dshaft.contacts import hertz, validation
 from dshaft.contacts.kinematics import PairGeometry
-from dshaft.scene import MechConfig, MechState, Scene
+from dshaft.scene import MechConfig, Scene
+from dshaft.scenes import _initial_state, _params
 
 RADIUS, DENSITY, YOUNGS, POISSON = 0.01, 2500.0, 7e10, 0.22
 MASS = DENSITY * 4.0 / 3.0 * np.pi * RADIUS**3
@@ -253,33 +254,9 @@ def _oblique(friction=0.4, youngs=1e9, damping=0.2, tangential=0.6):
         rotations=True,
         friction=friction is not None,
     )
-    params = {
-        "mass": np.float64(MASS),
-        "kn": np.float64(0.0),
-        "ks": np.float64(0.0),
-        "damping": np.float64(damping),
-        "friction": np.float64(friction or 0.0),
-        "eps_max": np.float64(np.inf),
-        "gravity": np.float64(0.0),
-        "youngs": np.float64(youngs),
-        "poisson": np.float64(POISSON),
-        "loads": [],
-    }
-    z = np.zeros((2, 3))
-    state = MechState(
-        z,
-        vel,
-        z.copy(),
-        z.copy(),
-        z.copy(),
-        np.ones(0, bool),
-        None,
-        None,
-        np.float64(0.0),
-        np.float64(0.0),
-        np.float64(0.0),
-        np.float64(0.0),
-    )
+    params = _params(MASS, 0.0, damping=damping, friction=friction or 0.0,
+                     youngs=youngs, poisson=POISSON)
+    state = _initial_state(2, 0, vel, shear=False, rotations=True)
     return Scene(config, params, state)
 
 

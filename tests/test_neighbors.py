@@ -10,7 +10,8 @@ import pytest
 import dshaft
 from dshaft import neighbors
 from dshaft.contacts import unbonded
-from dshaft.scene import MechConfig, MechState, Scene
+from dshaft.scene import MechConfig, Scene
+from dshaft.scenes import _initial_state, _params
 
 RADIUS = 0.01
 MASS = 2500.0 * 4.0 / 3.0 * np.pi * RADIUS**3
@@ -53,34 +54,10 @@ def _scene(
         gravity=gravity > 0,
         neighbour_capacity=capacity,
     )
-    params = {
-        "mass": np.float64(MASS),
-        "kn": np.float64(1e3),
-        "ks": np.float64(0.0),
-        "damping": np.float64(damping),
-        "friction": np.float64(friction or 0.0),
-        "eps_max": np.float64(np.inf),
-        "gravity": np.float64(gravity),
-        "youngs": np.float64(youngs),
-        "poisson": np.float64(0.25),
-        "loads": [],
-    }
-    z = np.zeros((n, 3))
-    vel = z.copy() if velocity is None else np.asarray(velocity, float)
-    state = MechState(
-        z,
-        vel,
-        z.copy(),
-        z.copy() if shear else None,
-        z.copy() if shear else None,
-        np.ones(len(bond_i), bool),
-        None,
-        None,
-        np.float64(0.0),
-        np.float64(0.0),
-        np.float64(0.0),
-        np.float64(0.0),
-    )
+    params = _params(MASS, 1e3, damping=damping, friction=friction or 0.0,
+                     gravity=gravity, youngs=youngs, poisson=0.25)
+    vel = None if velocity is None else np.asarray(velocity, float)
+    state = _initial_state(n, len(bond_i), vel, shear=False, rotations=shear)
     return Scene(config, params, state)
 
 
