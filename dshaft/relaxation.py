@@ -63,10 +63,10 @@ class Relaxed:
     track: np.ndarray | None = None
 
 
-def _applied(config, params, dtype):
-    """Gravity and constant/pulse loads at t = 0 on every node, (N, 3)."""
+def _applied(config, params, loads):
+    """Gravity plus the given load forces on every node, (N, 3)."""
     mass = integrate.masses(config, params)
-    force = integrate.load_forces(config, params, jnp.zeros((), dtype), dtype)
+    force = loads
     if config.gravity:
         force = force.at[:, 2].add(-mass * params["gravity"])
     return force
@@ -80,7 +80,9 @@ def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple
         dtype = state.displacement.dtype
         mass = integrate.masses(config, params)[:, None]
         fmask = jnp.asarray(free)[:, None]
-        applied = jnp.where(fmask, _applied(config, params, dtype), 0.0)
+        # Loads are held at their t = 0 value for the whole relaxation.
+        loads = integrate.load_forces(config, params, jnp.zeros((), dtype), dtype)
+        applied = jnp.where(fmask, _applied(config, params, loads), 0.0)
         ref = jnp.linalg.norm(applied)
         r0 = jnp.where(fmask, state.force, 0.0)
         ref = jnp.where(ref > 0, ref, jnp.linalg.norm(r0))
@@ -116,7 +118,7 @@ def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple
             s = s._replace(
                 displacement=disp,
                 velocity=v_new,
-                force=f.force + integrate.load_forces(config, params, jnp.zeros((), dtype), dtype),
+                force=f.force + loads,
                 bond_intact=f.bond_intact,
                 bond_shear=f.bond_shear,
                 contacts=f.contacts,
