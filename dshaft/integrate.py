@@ -65,7 +65,8 @@ def load_forces(config: MechConfig, params, t, dtype) -> jax.Array:
 def kinematic_velocity(config: MechConfig, params, velocity) -> jax.Array:
     """Velocities with fixed nodes at rest and prescribed-velocity nodes imposed."""
     dtype = velocity.dtype
-    velocity = jnp.where(jnp.asarray(config.fixed)[:, None], 0.0, velocity)
+    if np.any(config.fixed):  # static: a scene without fixed nodes pays nothing
+        velocity = jnp.where(jnp.asarray(config.fixed)[:, None], 0.0, velocity)
     for k, load in enumerate(config.loads):
         if load.kind == "velocity":
             v = params["loads"][k]["amplitude"] * jnp.asarray(load.direction, dtype)
@@ -185,9 +186,11 @@ def make_step(config: MechConfig) -> Simulator:
             ext_new = load_forces(config, params, t_new, dtype)
             force = force + ext_new
             work = work + jnp.sum(0.5 * (ext_old + ext_new) * (disp - state.displacement))
-        # Work done by whatever holds driven nodes on their path (reaction forces).
-        reaction = -0.5 * (state.force + force)
-        work = work + jnp.sum(jnp.where(~free, reaction * (disp - state.displacement), 0.0))
+        if driven.any():
+            # Work done by whatever holds driven nodes on their path (reactions).
+            reaction = -0.5 * (state.force + force)
+            work = work + jnp.sum(jnp.where(~free, reaction * (disp - state.displacement),
+                                            0.0))
         # Kick the second half step.
         velocity = kinematic_velocity(config, params, v_half + 0.5 * dt * force / mass)
         dissipated = f.dissipated

@@ -1,38 +1,46 @@
-"""The regular-lattice fast path: bond forces from array slices on a dense grid.
+"""The regular-lattice fast path: bond forces from array slices on four sub-lattices.
 
-On an FCC lattice of orientation "100" every node sits on an integer site of a
-cubic grid of half-cells (``a/2 = d/sqrt 2``, ``dshaft.lattice``), and its 12 bonds
-point to the sites at the 12 fixed offsets ``NEIGHBOUR_VECTORS``. So instead of
+An FCC lattice of orientation "100" is four interpenetrating simple-cubic lattices:
+every node is a conventional cubic cell ``c`` (edge ``a = d sqrt 2``) plus one of
+four basis offsets ``b`` (``dshaft.lattice`` keeps nodes as integer half-cell
+coordinates ``q = 2c + b``). Each displacement component of each basis is one dense
+``(nx, ny, nz)`` array over the cells, with no empty sites in a full block, and a
+nearest-neighbour bond joins basis ``i`` at cell ``c`` to basis ``j`` at cell
+``c + delta`` with ``delta`` in {-1, 0, 1}^3: 24 bond families, four for each pair
+of bases, and every bond of the lattice in exactly one family. So instead of
 gathering both ends of every bond and scattering the forces back (the generic path
-in ``dshaft.contacts.bonds``), the displacements are laid once per step on the
-dense grid (half of its sites, those of odd coordinate sum, stay empty), padded by
-one site (wrapped on periodic axes), and each site sums its 12 bond forces from 12
-shifted slices: no scatter, and every slice is a contiguous read. Each bond is
-evaluated from both ends, which costs arithmetic but no memory traffic.
+in ``dshaft.contacts.bonds``), each family is evaluated once on whole arrays, its
+neighbour read as a shifted view (padded with zeros beyond a free edge, wrapped on
+a periodic axis), and the reaction (Newton's third law) is added to the other
+basis by the opposite shift: no gather, no scatter, and the square root and the
+division of each bond are done once, not from both ends.
 
 The law is the one of ``bonds.bond_forces`` without shear and breakage:
 ``N = k_n (d - |x_j - x_i|) + C v_approach``, ``C = 2 zeta sqrt(m* k_n)`` (seed
-eqs. 5.26 and 5.28), force on i ``-N n_ij``. It applies (``applicable``) when the
-config is a bonded "100" lattice whose bond table is exactly every nearest-
-neighbour pair of its nodes (periodic wraps included), with no shear springs, no
-rotations and no breakage, and (``supports``) when ``kn`` and ``damping`` are
-scalars (a per-bond array takes the generic path). Both are static decisions:
-they depend on the config and on parameter shapes only, so the compiled step
-holds one path or the other, never both.
+eqs. 5.26 and 5.28), force on i ``-N n_ij``. The stretch is formed from the relative
+displacement (``2 e.du + du.du``), never as the difference of two lengths, so it
+keeps its precision in float32. The path applies (``applicable``) when the config is
+a bonded "100" lattice whose bond table is exactly every nearest-neighbour pair of
+its nodes (periodic wraps included), with no shear springs, no rotations and no
+breakage, and (``supports``) when ``kn`` and ``damping`` are scalars (a per-bond
+array takes the generic path). Both are static decisions: they depend on the config
+and on parameter shapes only, so the compiled step holds one path or the other.
 
 Cost (issue 5): a full block whose particles are in lexicographic site order (every
-``fcc_block``) maps to the grid by interleaving (``Layout.checker``), with no gather
-per step and no scatter in its transpose. The step leaves the stored energy to the
-observer (``elastic_energy``, called by ``integrate.energies``): it was a third of
-the step. Without dashpots the bond forces carry a hand-written reverse pass
-(``_spring_forces``), the same 12-slice stencil applied to the cotangent, instead of
-the autodiff transpose of every slice, pad and product.
+``fcc_block``) maps to the sub-lattices by a reshape (``Layout.compact``): no gather
+per step and no scatter in its transpose; other lattices (a shaft in its soil) use
+index tables and a mask of occupied sites. The step leaves the stored energy to the
+observer (``elastic_energy``, called by ``integrate.energies``). Without dashpots
+the bond forces carry a hand-written reverse pass (``_spring_forces``): the same
+24-family stencil applied to the cotangent (the bond stiffness matrices are
+symmetric), instead of the autodiff transpose of every slice, pad and product.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import itertools
 from typing import NamedTuple
 
 import jax
@@ -59,27 +67,35 @@ def disabled():
         _ENABLED = old
 
 
-class Layout(NamedTuple):
-    """Where each particle sits on the dense grid (all numpy, static)."""
+class Family(NamedTuple):
+    """One of the 24 bond families: basis i at cell c to basis j at cell c + delta."""
 
-    shape: tuple  # (Gx, Gy, Gz) grid sites
+    i: int
+    j: int
+    delta: tuple  # cell offset of the j end
+    ref: tuple  # rest separation x_j - x_i, m (three floats)
+
+
+class Layout(NamedTuple):
+    """Where each particle sits on the four sub-lattices (all numpy, static)."""
+
+    cells: tuple  # (nx, ny, nz) conventional cells
     periodic: tuple  # three bools
-    site_of_particle: np.ndarray  # (N,) flat site index of each particle
-    particle_of_site: np.ndarray  # (G,) particle index, N for an empty site
-    occupied_padded: np.ndarray  # (Gx+2, Gy+2, Gz+2) 1.0 where a node sits
-    unit: float  # half-cell edge d/sqrt2, m
+    families: tuple  # 24 Family
+    occupancy: np.ndarray  # (4, nx, ny, nz) 1.0 where a node sits
+    site_of_particle: np.ndarray  # (N,) int32 flat index into (4, nx, ny, nz)
+    particle_of_site: np.ndarray  # (4 nx ny nz,) int32, N for an empty site
     spacing: float  # rest length d, m
-    # Parity of x+y+z of the occupied sites when the particles are exactly those
-    # sites in lexicographic order (a full block, Gz even): then the (N, ...)
-    # particle array is the (Gx, Gy, Gz/2, ...) compact checkerboard and the grid
-    # is built by interleaving, with no gather. None: use the index tables.
-    checker: int | None = None
+    # A full block in lexicographic site order: the (N, ...) particle array reshapes
+    # to (nx, 2, ny, 2, nz, ...) = (cell x, basis x, cell y, basis y, cell z), and
+    # the basis z offset follows from the parity. No gather, no mask.
+    compact: bool = False
 
 
 class StencilOutput(NamedTuple):
     force: jax.Array  # (N, 3) N, total bond force on each particle
     damping: jax.Array | None  # (N, 3) N, its dashpot part (None: no dashpots)
-    energy: jax.Array  # () J stored
+    energy: jax.Array | None  # () J stored (None when not asked for)
 
 
 def applicable(config) -> bool:
@@ -101,9 +117,33 @@ def supports(config, params) -> bool:
     return jnp.shape(params["mass"]) in ((), (n,))
 
 
+# The (x, y) half-cell offsets of the four bases; z follows from the parity. The
+# order is arbitrary but fixed (it decides which end of a family is "i", which
+# XLA's fusion is sensitive to: this one measured fastest).
+_BASIS_XY = ((0, 0), (1, 1), (1, 0), (0, 1))
+
+
+def _basis(parity: int):
+    """The four half-cell offsets of one cubic cell whose coordinate sum has the
+    lattice's parity."""
+    return tuple((bx, by, (parity - bx - by) % 2) for bx, by in _BASIS_XY)
+
+
+def _families(basis, unit: float) -> tuple:
+    vectors = {tuple(int(a) for a in v) for v in NEIGHBOUR_VECTORS}
+    out = []
+    for i, j in itertools.combinations(range(4), 2):
+        for delta in itertools.product((-1, 0, 1), repeat=3):
+            v = tuple(2 * delta[k] + basis[j][k] - basis[i][k] for k in range(3))
+            if v in vectors:
+                out.append(Family(i, j, delta, tuple(float(x * unit) for x in v)))
+    assert len(out) == 24  # 6 pairs x 4: every node has 12 neighbours
+    return tuple(out)
+
+
 @functools.lru_cache(maxsize=32)
 def layout(config) -> Layout | None:
-    """The dense-grid layout of a config, or None when its bonds are not a full
+    """The sub-lattice layout of a config, or None when its bonds are not a full
     nearest-neighbour FCC table (host-side check, once per config)."""
     vec = np.asarray(config.bond_vector, float)
     length = np.linalg.norm(vec, axis=1)
@@ -120,7 +160,7 @@ def layout(config) -> Layout | None:
     if np.any(q.sum(1) % 2) and np.any(q.sum(1) % 2 == 0):
         return None
     q -= q.min(0)
-    shape = tuple(int(s) for s in q.max(0) + 1)
+    shape = tuple(int(s) for s in q.max(0) + 1)  # extent in half-cell sites
     # Which axes wrap: bonds whose end is not at i + v, and by how much.
     i, j = np.asarray(config.bond_i), np.asarray(config.bond_j)
     gap = q[i] + v_int - q[j]
@@ -162,239 +202,299 @@ def layout(config) -> Layout | None:
     actual = np.sort(keys(flat[i], flat[j]))
     if actual.size != expected.size or not np.array_equal(actual, expected):
         return None
+    # Cells and basis: q = 2 c + b.
+    parity = int(q[0].sum() % 2)
+    basis = _basis(parity)
+    cells = tuple(int(c) for c in q.max(0) // 2 + 1)
+    b_of_xy = np.zeros((2, 2), np.int64)
+    for b, (bx, by) in enumerate(_BASIS_XY):
+        b_of_xy[bx, by] = b
+    b_index = b_of_xy[q[:, 0] % 2, q[:, 1] % 2]
+    cell = q // 2
+    site = (b_index * int(np.prod(cells))
+            + np.ravel_multi_index(cell.T, cells)).astype(np.int64)
+    n_total = 4 * int(np.prod(cells))
+    occupancy = np.zeros(n_total)
+    occupancy[site] = 1.0
     # int32 indices work the same with and without jax_enable_x64.
-    particle_of_site = np.full(int(np.prod(shape)), len(q), np.int32)
-    particle_of_site[flat] = np.arange(len(q))
-    flat = flat.astype(np.int32)
-    occ_padded = _pad_np(occupied.astype(np.float64), periodic)
-    checker = None
-    parity = q.sum(1) % 2
-    if shape[2] % 2 == 0 and 2 * len(q) == n_sites:
-        # Every site of one parity is occupied; the order must be lexicographic.
-        if np.array_equal(flat, np.flatnonzero(occupied.ravel())):
-            checker = int(parity[0])
-    return Layout(shape, tuple(periodic), flat, particle_of_site, occ_padded, unit, d,
-                  checker)
+    particle_of_site = np.full(n_total, len(q), np.int32)
+    particle_of_site[site] = np.arange(len(q))
+    lexicographic = np.all(np.diff(flat) > 0)
+    compact = bool(n_total == len(q) and lexicographic)
+    return Layout(cells, tuple(periodic), _families(basis, unit),
+                  occupancy.reshape((4,) + cells), site.astype(np.int32),
+                  particle_of_site, d, compact)
 
 
-def _pad_np(x, periodic):
-    for k in range(3):
-        width = [(0, 0)] * x.ndim
-        width[k] = (1, 1)
-        x = np.pad(x, width, mode="wrap" if periodic[k] else "constant")
-    return x
+# --- moving between particle arrays and sub-lattice arrays --------------------------
+
+
+def to_sub(lay: Layout, values):
+    """(N, 3) particle values -> [basis][component] (nx, ny, nz) arrays (zeros on
+    empty sites)."""
+    nx, ny, nz = lay.cells
+    if lay.compact:
+        r = values.reshape(nx, 2, ny, 2, nz, 3)
+        return [[r[:, bx, :, by, :, c] for c in range(3)] for bx, by in _BASIS_XY]
+    pad = jnp.zeros((1, 3), values.dtype)
+    grid = jnp.concatenate([values, pad])[lay.particle_of_site]
+    grid = grid.reshape((4,) + lay.cells + (3,))
+    return [[grid[b, ..., c] for c in range(3)] for b in range(4)]
+
+
+def scalar_to_sub(lay: Layout, values):
+    """(N,) particle values -> [basis] (nx, ny, nz) arrays."""
+    return [x[0] for x in to_sub(lay, jnp.stack([values] * 3, axis=-1))]
+
+
+def from_sub(lay: Layout, arrays):
+    """[basis][component] (nx, ny, nz) arrays -> (N, 3) particle values."""
+    per_basis = [jnp.stack(arrays[b], axis=-1) for b in range(4)]  # (nx, ny, nz, 3)
+    if lay.compact:
+        at = {xy: per_basis[b] for b, xy in enumerate(_BASIS_XY)}
+        rows = [jnp.stack([at[bx, 0], at[bx, 1]], axis=2)
+                for bx in (0, 1)]  # (nx, ny, 2, nz, 3)
+        return jnp.stack(rows, axis=1).reshape(-1, 3)  # (nx, 2, ny, 2, nz, 3)
+    flat = jnp.stack(per_basis).reshape(-1, 3)
+    return flat[lay.site_of_particle]
 
 
 def _pad(x, periodic):
-    """Pad the three leading (grid) axes by one site, wrapping periodic axes."""
+    """``x`` (nx, ny, nz) padded by one cell on every side: zeros beyond a free
+    edge, the opposite face on a periodic axis. Padding once per array (and reading
+    shifted windows of it) lets XLA fuse the reads into one pass per output."""
     for k in range(3):
         if periodic[k]:
-            width = [(0, 0)] * x.ndim
+            width = [(0, 0)] * 3
             width[k] = (1, 1)
             x = jnp.pad(x, width, mode="wrap")
-    # One constant pad for all the other axes (one pass over the grid, not three).
-    width = [(0, 0) if k >= 3 or periodic[k] else (1, 1) for k in range(x.ndim)]
+    width = [(0, 0) if periodic[k] else (1, 1) for k in range(3)]
     return jnp.pad(x, width) if any(w != (0, 0) for w in width) else x
 
 
-def _even_columns(lay: Layout):
-    """(Gx, Gy, 1) bool: columns whose occupied sites have even z (checker layout)."""
-    gx, gy, _ = lay.shape
-    xy = np.add.outer(np.arange(gx), np.arange(gy))
-    return ((lay.checker - xy) % 2 == 0)[:, :, None]
+def _read(padded, delta):
+    """The window of a ``_pad``-ed array holding the values at cell ``c + delta``."""
+    return padded[tuple(slice(1 + dk, padded.shape[k] - 1 + dk)
+                        for k, dk in enumerate(delta))]
 
 
-def to_grid(lay: Layout, values):
-    """(N, ...) particle values -> (Gx, Gy, Gz, ...) grid, zeros on empty sites."""
-    if lay.checker is not None:
-        # Interleave the compact checkerboard with zeros: no gather (and no
-        # scatter in its transpose under jax.grad).
-        gx, gy, gz = lay.shape
-        rest = values.shape[1:]
-        compact = values.reshape((gx, gy, gz // 2) + rest)
-        mask = _even_columns(lay).reshape((gx, gy, 1) + (1,) * len(rest))
-        pairs = [jnp.where(mask, compact, 0), jnp.where(mask, 0, compact)]
-        return jnp.stack(pairs, axis=3).reshape(lay.shape + rest)
-    pad = jnp.zeros((1,) + values.shape[1:], values.dtype)
-    grid = jnp.concatenate([values, pad])[lay.particle_of_site]
-    return grid.reshape(lay.shape + values.shape[1:])
+class _Field(NamedTuple):
+    """[basis][component] arrays and their padded copies."""
+
+    here: list
+    padded: list
 
 
-def from_grid(lay: Layout, grid):
-    """(Gx, Gy, Gz, ...) grid -> (N, ...) particle values."""
-    if lay.checker is not None:
-        gx, gy, gz = lay.shape
-        rest = grid.shape[3:]
-        pairs = grid.reshape((gx, gy, gz // 2, 2) + rest)
-        mask = _even_columns(lay).reshape((gx, gy, 1) + (1,) * len(rest))
-        compact = jnp.where(mask, pairs[:, :, :, 0], pairs[:, :, :, 1])
-        return compact.reshape((-1,) + rest)
-    flat = grid.reshape((-1,) + grid.shape[3:])
-    return flat[lay.site_of_particle]
+def _field(lay: Layout, arrays) -> _Field:
+    return _Field(arrays, [[_pad(x, lay.periodic) for x in row] for row in arrays])
+
+
+def _box(lay: Layout, fam: Family) -> tuple:
+    """The cells ``c`` (three slices) where family ``fam``'s bond can exist: those
+    with ``c + delta`` inside the lattice along every free axis. Evaluating a family
+    only there needs no edge mask, and padding the result back (``_unbox``) puts
+    the zeros where the bond is missing."""
+    box = []
+    for k, dk in enumerate(fam.delta):
+        n = lay.cells[k]
+        if dk == 0 or lay.periodic[k]:
+            box.append(slice(0, n))
+        else:
+            box.append(slice(0, n - 1) if dk > 0 else slice(1, n))
+    return tuple(box)
+
+
+def _unbox(lay: Layout, fam: Family, x):
+    """A per-bond scalar over ``_box`` -> the padded (nx+2, ny+2, nz+2) array, zero
+    where the bond does not exist, wrapped on periodic axes: its window at offset 0
+    is the value at the i end and at ``-delta`` the value at the j end."""
+    box = _box(lay, fam)
+    for k in range(3):
+        if lay.periodic[k]:
+            width = [(0, 0)] * 3
+            width[k] = (1, 1)
+            x = jnp.pad(x, width, mode="wrap")
+    width = [(0, 0) if lay.periodic[k] else (box[k].start + 1, lay.cells[k] - box[k].stop + 1)
+             for k in range(3)]
+    return jnp.pad(x, width) if any(w != (0, 0) for w in width) else x
+
+
+def _bonded(lay: Layout, fam: Family, occ, box):
+    """1.0 over the box where both ends are occupied; None for a full block (every
+    bond in the box exists). ``occ`` is the occupancy ``_Field``."""
+    if occ is None:
+        return None
+    return occ.here[fam.i][0][box] * _read(occ.padded[fam.j][0], fam.delta)[box]
+
+
+def _occupancy(lay: Layout, dtype):
+    """The occupancy as a ``_Field`` (None for a full block, which needs none)."""
+    if lay.compact:
+        return None
+    return _field(lay, [[jnp.asarray(lay.occupancy[b], dtype)] for b in range(4)])
+
+
+def _masked(x, bonded):
+    return x if bonded is None else x * bonded
+
+
+def _geometry(lay: Layout, u: _Field, fam: Family, box):
+    """sep (3 arrays), dist and stretch 2 e.du + du.du of family ``fam`` over its
+    box. (No guard against dist = 0: a bond collapsed to a point is a blown-up run,
+    which the run's NaN guard names; the guard cost 15 % of the step.)"""
+    du = [_read(u.padded[fam.j][c], fam.delta)[box] - u.here[fam.i][c][box]
+          for c in range(3)]
+    sep = [du[c] + fam.ref[c] for c in range(3)]
+    dist = jnp.sqrt(sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2])
+    stretch = sum(2.0 * fam.ref[c] * du[c] + du[c] * du[c] for c in range(3))
+    return sep, dist, stretch
+
+
+def _apply(lay: Layout, u, fam: Family, padded_scale, out, rest: bool = True):
+    """Add ``scale * sep`` of family ``fam`` to basis i and its reaction to basis j.
+
+    ``sep = u_j - u_i + e`` (``rest=False``: without the rest vector ``e``, for a
+    cotangent). ``padded_scale`` (from ``_unbox``) is materialised once per family;
+    the separations are re-read from the field at each end (cheap slices), so that
+    each end's sum stays one elementwise pass."""
+    back = tuple(-a for a in fam.delta)
+    scale_i = _read(padded_scale, (0, 0, 0))
+    scale_j = _read(padded_scale, back)
+    for c in range(3):
+        e = fam.ref[c] if rest else 0.0
+        sep_i = _read(u.padded[fam.j][c], fam.delta) - u.here[fam.i][c] + e
+        out[fam.i][c] = out[fam.i][c] + scale_i * sep_i
+        sep_j = u.here[fam.j][c] - _read(u.padded[fam.i][c], back) + e
+        out[fam.j][c] = out[fam.j][c] - scale_j * sep_j
+
+
+def _zeros(lay: Layout, dtype):
+    return [[jnp.zeros(lay.cells, dtype) for _ in range(3)] for _ in range(4)]
+
+
+def _tuples(rows):
+    return tuple(tuple(x) for x in rows)
+
+
+def _spring_scale(lay: Layout, u: _Field, fam: Family, occ):
+    """Over the family's box: sep, dist and ``1 - d/r`` (as stretch / (r (r + d)),
+    free of cancellation), zero where the bond does not exist."""
+    box = _box(lay, fam)
+    sep, dist, stretch = _geometry(lay, u, fam, box)
+    iso = _masked(stretch, _bonded(lay, fam, occ, box)) / (dist * (dist + lay.spacing))
+    return sep, dist, iso
 
 
 def elastic_energy(config, params, disp) -> jax.Array:
     """Stored bond energy, J, at displacement ``disp`` (N, 3): the ``energy`` of
-    ``bond_forces`` alone (the step leaves it to the observer, see
-    ``integrate.energies``), each bond counted once (the first six offsets)."""
+    ``bond_forces`` (the step leaves it to the observer, see
+    ``integrate.energies``), each bond counted once (one family each)."""
     lay = layout(config)
     dtype = disp.dtype
     kn = jnp.asarray(params["kn"], dtype)
-    inner = tuple(slice(1, 1 + n) for n in lay.shape)
-    u = [_pad(to_grid(lay, disp[:, c]), lay.periodic) for c in range(3)]
-    u_here = [x[inner] for x in u]
-    occ_pad = jnp.asarray(lay.occupied_padded, dtype)
-    energy = jnp.zeros(lay.shape, dtype)
-    for v in NEIGHBOUR_VECTORS[:6]:
-        sl, ref = _offsets(lay, v)
-        _, _, overlap = _spring_geometry(lay, u, u_here, sl, ref)
-        energy = energy + occ_pad[sl] * overlap * overlap
-    return 0.5 * kn * jnp.sum(energy)
+    u = _field(lay, to_sub(lay, disp))
+    occ = _occupancy(lay, dtype)
+    total = jnp.zeros((), dtype)
+    for fam in lay.families:
+        box = _box(lay, fam)
+        _, dist, stretch = _geometry(lay, u, fam, box)
+        overlap = stretch / (dist + lay.spacing)
+        total = total + jnp.sum(_masked(overlap * overlap, _bonded(lay, fam, occ, box)))
+    return 0.5 * kn * total
 
 
-def _offsets(lay: Layout, v):
-    """The shifted slice of the padded grid that holds the neighbour at offset v,
-    and the rest separation v * a/2 as three floats."""
-    sl = tuple(slice(1 + v[k], 1 + v[k] + n) for k, n in enumerate(lay.shape))
-    return sl, [float(v[c] * lay.unit) for c in range(3)]
+def _spring_forces(lay: Layout, kn, u):
+    """Spring bond forces [basis][component] from displacement arrays, with a hand-
+    written reverse pass: the transpose of the bond law is the same stencil applied
+    to the cotangent (each bond's stiffness matrix is symmetric), one pass instead
+    of the autodiff transpose of every slice and product."""
+    dtype = kn.dtype
 
-
-def _spring_geometry(lay: Layout, u, u_here, sl, ref):
-    """sep (3 grids), dist, overlap of the bond at one offset (as ``bond_forces``)."""
-    du = [u[c][sl] - u_here[c] for c in range(3)]
-    sep = [du[c] + ref[c] for c in range(3)]
-    sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
-    dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
-    stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
-    return sep, dist, -stretch / (dist + lay.spacing)
-
-
-def _spring_forces(lay: Layout, occ_pad, kn, grid_u):
-    """Spring bond forces (3 grids) from displacement grids, with a hand-written
-    reverse pass: the transpose of the bond law is the same 12-slice stencil
-    applied to the cotangent (the bond stiffness matrices are symmetric), one
-    pass instead of the autodiff transpose of every slice and product."""
-    inner = tuple(slice(1, 1 + n) for n in lay.shape)
-
-    def forward(kn, grid_u, occ_pad):
-        u = [_pad(x, lay.periodic) for x in grid_u]
-        u_here = [x[inner] for x in u]
-        force = [jnp.zeros(lay.shape, kn.dtype) for _ in range(3)]
-        for v in NEIGHBOUR_VECTORS:
-            sl, ref = _offsets(lay, v)
-            du = [u[c][sl] - u_here[c] for c in range(3)]
-            sep = [du[c] + ref[c] for c in range(3)]
-            sq = sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2]
-            dist = jnp.sqrt(jnp.where(sq > 0, sq, 1.0))
-            stretch = sum(2.0 * ref[c] * du[c] + du[c] * du[c] for c in range(3))
-            # kn * overlap / dist with overlap = -stretch / (dist + d): one division.
-            scale = (-kn) * stretch * occ_pad[sl] / (dist * (dist + lay.spacing))
-            force = [force[c] - scale * sep[c] for c in range(3)]
-        return tuple(force)
+    def forward(kn, u):
+        u = _field(lay, u)
+        occ = _occupancy(lay, dtype)
+        out = _zeros(lay, dtype)
+        for fam in lay.families:
+            _, _, iso = _spring_scale(lay, u, fam, occ)
+            _apply(lay, u, fam, _unbox(lay, fam, kn * iso), out)  # kn (1 - d/r) sep
+        return _tuples(out)
 
     # Every array goes in as an argument: a custom_vjp must not close over tracers.
     @jax.custom_vjp
-    def springs(kn, grid_u, occ_pad):
-        return forward(kn, grid_u, occ_pad)
+    def springs(kn, u):
+        return forward(kn, u)
 
-    def fwd(kn, grid_u, occ_pad):
-        return forward(kn, grid_u, occ_pad), (kn, grid_u, occ_pad)
+    def fwd(kn, u):
+        return forward(kn, u), (kn, u)
 
     def bwd(res, g):
-        # f_s = sum_v phi(sep_v), sep_v = u_{s+v} - u_s + e_v, phi(-sep) = -phi(sep):
-        # u_bar_s = sum_v K_v (g_{s+v} - g_s), K = kn [(1 - d/r) I + d sep sep^T / r^3].
-        kn, grid_u, occ_pad = res
-        u = [_pad(x, lay.periodic) for x in grid_u]
-        u_here = [x[inner] for x in u]
-        gp = [_pad(x, lay.periodic) for x in g]
-        u_bar = [jnp.zeros(lay.shape, kn.dtype) for _ in range(3)]
-        kn_bar = jnp.zeros(lay.shape, kn.dtype)
-        for v in NEIGHBOUR_VECTORS:
-            sl, ref = _offsets(lay, v)
-            sep, dist, overlap = _spring_geometry(lay, u, u_here, sl, ref)
-            bonded = occ_pad[sl]
-            dg = [gp[c][sl] - g[c] for c in range(3)]
+        # f_i = kn phi(sep), f_j = -kn phi(sep), sep = u_j - u_i + e, with
+        # d phi / d sep = K = (1 - d/r) I + d sep sep^T / r^3 (symmetric), so
+        # u_bar_i += kn K dg and u_bar_j -= kn K dg, dg = g_j - g_i, and
+        # kn_bar = -sum (1 - d/r) sep . dg.
+        kn, u = res
+        u, g = _field(lay, u), _field(lay, g)
+        occ = _occupancy(lay, dtype)
+        u_bar = _zeros(lay, dtype)
+        kn_bar = jnp.zeros((), dtype)
+        for fam in lay.families:
+            box = _box(lay, fam)
+            sep, dist, iso = _spring_scale(lay, u, fam, occ)
+            dg = [_read(g.padded[fam.j][c], fam.delta)[box] - g.here[fam.i][c][box]
+                  for c in range(3)]
             sep_dg = sep[0] * dg[0] + sep[1] * dg[1] + sep[2] * dg[2]
-            iso = -overlap * bonded / dist  # 1 - d/r, in the cancellation-free form
-            aniso = lay.spacing * bonded * sep_dg / (dist * dist * dist)
-            u_bar = [u_bar[c] + iso * dg[c] + aniso * sep[c] for c in range(3)]
-            sep_g = sep[0] * g[0] + sep[1] * g[1] + sep[2] * g[2]
-            kn_bar = kn_bar + iso * sep_g  # f / kn . g
-        u_bar = tuple(kn * x for x in u_bar)
-        return jnp.sum(kn_bar).astype(kn.dtype), u_bar, jnp.zeros_like(occ_pad)
+            aniso = _masked(lay.spacing * sep_dg, _bonded(lay, fam, occ, box)) / (
+                dist * dist * dist)
+            kn_bar = kn_bar - jnp.sum(iso * sep_dg)
+            # kn K dg = kn iso dg + kn aniso sep at each end (sep, dg both flip sign).
+            _apply(lay, g, fam, _unbox(lay, fam, kn * iso), u_bar, rest=False)
+            _apply(lay, u, fam, _unbox(lay, fam, kn * aniso), u_bar)
+        return kn_bar, _tuples(u_bar)
 
     springs.defvjp(fwd, bwd)
-    return springs(kn, tuple(grid_u), occ_pad)
+    return springs(kn, _tuples(u))
 
 
 def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> StencilOutput:
     """Total bond force per particle, (N, 3), its dashpot part and the stored energy.
 
     ``disp``/``vel`` (N, 3) m and m/s from the reference lattice; ``mass`` (N,) kg.
-    Agrees with ``bonds.bond_forces`` summed over bonds to round-off. Each Cartesian
-    component is its own (Gx, Gy, Gz) grid, so that the innermost axis (z) is
-    contiguous and the 12 slices vectorise. Dashpots are traced only when
-    ``config.dashpots``. ``energy=False`` leaves the energy out (``energy`` is then
-    None): it costs about a third of the step and ``elastic_energy`` gives it.
+    Agrees with ``bonds.bond_forces`` summed over bonds to round-off. Dashpots are
+    traced only when ``config.dashpots``. ``energy=False`` leaves the energy out
+    (``energy`` is then None; ``elastic_energy`` gives it).
     """
-    want_energy = energy
     lay = layout(config)
     dtype = disp.dtype
     kn = jnp.asarray(params["kn"], dtype)
-    inner = tuple(slice(1, 1 + n) for n in lay.shape)
-
-    def padded(values):
-        return _pad(to_grid(lay, values), lay.periodic)
-
-    u = [padded(disp[:, c]) for c in range(3)]
-    u_here = [x[inner] for x in u]
-    occ_pad = jnp.asarray(lay.occupied_padded, dtype)
-    dashpots = getattr(config, "dashpots", True)
-    if not dashpots:
+    e_total = elastic_energy(config, params, disp) if energy else None
+    if not getattr(config, "dashpots", True):
         # Springs only: the kernel with the hand-written reverse pass.
-        force = _spring_forces(lay, jnp.asarray(lay.occupied_padded, dtype), kn,
-                               [to_grid(lay, disp[:, c]) for c in range(3)])
-        total = jnp.stack([from_grid(lay, f) for f in force], axis=-1)
-        e_total = elastic_energy(config, params, disp) if want_energy else None
-        return StencilOutput(total, None, e_total)
-    if dashpots:
-        zeta = jnp.asarray(params["damping"], dtype)
-        w = [padded(vel[:, c]) for c in range(3)]
-        w_here = [x[inner] for x in w]
-        m_pad = None
-        if jnp.ndim(params["mass"]) == 0:
-            m_star = 0.5 * jnp.asarray(params["mass"], dtype)
-            c_damp = 2.0 * zeta * jnp.sqrt(m_star * kn)
-        else:
-            m_pad = padded(mass.astype(dtype))
-            m_here = m_pad[inner]
-        damp = [jnp.zeros(lay.shape, dtype) for _ in range(3)]
-    force = [jnp.zeros(lay.shape, dtype) for _ in range(3)]
-    energy = jnp.zeros(lay.shape, dtype)
-    for index, v in enumerate(NEIGHBOUR_VECTORS):
-        # Phase 1: the neighbour at offset v, read as a shifted slice.
-        sl, ref = _offsets(lay, v)
-        sep, dist, overlap = _spring_geometry(lay, u, u_here, sl, ref)
-        bonded = occ_pad[sl]
-        # Phase 2: the normal force k eps (+ C v_approach) of the bond (5.26, 5.28).
-        scale = kn * overlap * bonded / dist
-        if dashpots:
-            rel = sum((w[c][sl] - w_here[c]) * sep[c] for c in range(3))
-            if m_pad is not None:
-                m_nb = m_pad[sl]
-                m_red = m_here * m_nb / jnp.where(bonded > 0, m_here + m_nb, 1.0)
-                c_damp = 2.0 * zeta * jnp.sqrt(m_red * kn)
-            # -C v_approach n with v_approach = -rel/dist, per unit of sep.
-            d_scale = -c_damp * rel * bonded / (dist * dist)
-            damp = [damp[c] - d_scale * sep[c] for c in range(3)]
-        # Phase 3: force on this site, -N n; each bond is seen from both ends.
-        force = [force[c] - scale * sep[c] for c in range(3)]
-        if want_energy and index < 6:  # the first six offsets list every bond once
-            energy = energy + bonded * overlap * overlap
-    e_total = 0.5 * kn * jnp.sum(energy) if want_energy else None
-    damping = None
-    if dashpots:
-        force = [force[c] + damp[c] for c in range(3)]
-        damping = jnp.stack([from_grid(lay, f) for f in damp], axis=-1)
-    total = jnp.stack([from_grid(lay, f) for f in force], axis=-1)
-    return StencilOutput(total, damping, e_total)
+        force = _spring_forces(lay, kn, to_sub(lay, disp))
+        return StencilOutput(from_sub(lay, force), None, e_total)
+    u = _field(lay, to_sub(lay, disp))
+    w = _field(lay, to_sub(lay, vel))
+    zeta = jnp.asarray(params["damping"], dtype)
+    occ = _occupancy(lay, dtype)
+    per_particle = jnp.ndim(params["mass"]) != 0
+    if per_particle:
+        m = _field(lay, [[x] for x in scalar_to_sub(lay, mass.astype(dtype))])
+    else:
+        c_damp = 2.0 * zeta * jnp.sqrt(0.5 * jnp.asarray(params["mass"], dtype) * kn)
+    force, damp = _zeros(lay, dtype), _zeros(lay, dtype)
+    for fam in lay.families:
+        box = _box(lay, fam)
+        sep, dist, iso = _spring_scale(lay, u, fam, occ)
+        bonded = _bonded(lay, fam, occ, box)
+        # The normal force k eps + C v_approach of the bond (5.26, 5.28), per unit
+        # of sep on the i end; v_approach = -rel / dist.
+        rel = sum((_read(w.padded[fam.j][c], fam.delta)[box] - w.here[fam.i][c][box])
+                  * sep[c] for c in range(3))
+        if per_particle:
+            m_i = m.here[fam.i][0][box]
+            m_j = _read(m.padded[fam.j][0], fam.delta)[box]
+            total = m_i + m_j if bonded is None else jnp.where(bonded > 0, m_i + m_j, 1.0)
+            c_damp = 2.0 * zeta * jnp.sqrt(m_i * m_j / total * kn)
+        d_scale = _masked(c_damp * rel, bonded) / (dist * dist)
+        _apply(lay, u, fam, _unbox(lay, fam, kn * iso + d_scale), force)
+        _apply(lay, u, fam, _unbox(lay, fam, d_scale), damp)
+    return StencilOutput(from_sub(lay, force), from_sub(lay, damp), e_total)
