@@ -155,6 +155,11 @@ def calibration_benchmarks(quick: bool) -> list[dict]:
                      "method": f"forward simulations to |c_p/target - 1| <= 1e-4, [100] "
                                f"central springs, W = {width:g} d; "
                                f"{counts['seconds_' + name]:.1f} s"})
+    if quick:  # the 2-D search is one more set of compiles: full run only
+        rows.append({"name": "calibration_simulations_2d", "value": None,
+                     "unit": "simulations",
+                     "method": "not run in --quick (the full run measures it)"})
+        return rows
     counts2 = search_counts_2d(tol=1e-3, width=width)
     for name in ("alternating_secant", "gradient"):
         rows.append({"name": f"calibration_simulations_2d_{name}",

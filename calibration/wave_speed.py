@@ -232,7 +232,7 @@ def speed_function(spec: Specimen, every: int):
             state0,
         )
         state = sim.init(params, state)
-        _, record = rollout(sim.step, observe, params, state, N_SAMPLES, every, dt)
+        _, record = rollout(sim.stepper, observe, params, state, N_SAMPLES, every, dt)
         times = dt * every * jnp.arange(1, N_SAMPLES + 1, dtype=dtype)
         taper_start = t_end - 0.125 * t_end
         phase = jnp.clip((times - taper_start) / (t_end - taper_start), 0.0, 1.0)

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import integrate, scenes, stencil, timestep
+from dshaft import integrate, packed, scenes, stencil, timestep
 from dshaft.rollout import rollout
 from dshaft.simulate import prepare, simulator
 
@@ -31,7 +31,9 @@ from dshaft.simulate import prepare, simulator
 # 0.1 m/s with zero net momentum, dt = 5e-5 s, 1000 steps.
 SPACING, STIFFNESS, MASS, VELOCITY_STD, DT, STEPS = 0.1, 1e6, 1.0, 0.1, 5e-5, 1000
 DTYPES = {"float32": jnp.float32, "float64": jnp.float64}
-GRADIENT_STEPS = {True: [30, 100, 300], False: [1000, 10000, 100000]}
+# --quick fits the exponent through two points: each step count is one more
+# compile of the forward and the gradient (~10 s of a 2-minute budget).
+GRADIENT_STEPS = {True: [30, 300], False: [1000, 10000, 100000]}
 
 
 # --- helpers ---------------------------------------------------------------------
@@ -77,14 +79,18 @@ def _observe_time(params, state):
 
 def forward_fn(config, n_steps: int, generic: bool = False):
     """jit(params, state, dt) -> final state after ``n_steps`` velocity-Verlet steps,
-    traced on the stencil path where it applies, or on the generic path."""
+    traced on the stencil path where it applies (stepping the packed sub-lattice
+    state, as ``dshaft.run`` does), or on the generic path."""
     sim = integrate.make_step(config)
+    stepper = packed.make_stepper(config, sim.step)
 
     def run(params, state, dt):
         def body(_, s):
-            return sim.step(params, s, dt)
+            return stepper.step(params, s, dt)
 
-        return jax.lax.fori_loop(0, n_steps, body, state)
+        inner = jax.lax.fori_loop(0, n_steps, body, stepper.pack(params, state))
+        # As in ``dshaft.rollout``: keeps the conversion out of the loop.
+        return stepper.unpack(params, jax.lax.optimization_barrier(inner))
 
     if generic:
         with stencil.disabled():
@@ -341,6 +347,9 @@ def section_peers(quick: bool) -> dict:
     h_chain = timestep.critical_time_step(chain.config, chain.params)
     cases = [("FCC block", block, DT, steps), ("100-ball chain", chain,
                                                0.5 * h_chain, steps)]
+    if not quick:
+        # Where the working set leaves the cache: fewer steps (the rate is per step).
+        cases.insert(1, ("FCC block 256k", workload_block(_cells_for(256_000)), DT, 200))
     for name, scene, dt, n_steps in cases:
         n_p = scene.config.n_particles
         ref = {}
@@ -383,8 +392,9 @@ def section_peers(quick: bool) -> dict:
                          "best_dshaft_over_peer": best / rate})
     return {
         "method": (
-            f"same scene, dt and steps for every code ({steps} steps; NumPy runs a "
-            "tenth of them on the block and is reported per step); LAMMPS: data file "
+            f"same scene, dt and steps for every code ({steps} steps, 200 on the 256k "
+            "block; NumPy runs a tenth of them on the blocks and is reported per "
+            "step); LAMMPS: data file "
             "with the same atoms, bonds and velocities, units lj, bond_style harmonic "
             "K = k/2, pair_style zero (neighbour list built once), fix nve, timed "
             "around 'run N pre no post no' after a 'run 0' set-up, on one rank; "
@@ -401,7 +411,7 @@ def section_peers(quick: bool) -> dict:
 def _timed_run(config, params, state, dt, n_steps, observe, n_samples, dtype):
     every = max(1, n_steps // n_samples)
     n_samples = n_steps // every
-    step = simulator(config).step
+    step = simulator(config).stepper
     fn = jax.jit(lambda p, s, h: rollout(step, observe, p, s, n_samples, every, h))
     args = (params, state, jnp.asarray(dt, dtype))
     out = fn(*args)
@@ -582,7 +592,7 @@ def section_gradient(quick: bool) -> dict:
     scene = workload_block((5, 5, 10))  # 1000 particles
     cfg = scene.config
     params, state = prepare(scene, jnp.float64)
-    step = simulator(cfg).step
+    step = simulator(cfg).stepper
     dt = jnp.asarray(DT, jnp.float64)
     rows = []
     for n_steps in GRADIENT_STEPS[quick]:

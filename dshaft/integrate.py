@@ -10,7 +10,7 @@ contacts, no breakage test without a tension cut-off.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,6 +24,9 @@ from dshaft.scene import MechConfig, MechState
 class Simulator(NamedTuple):
     init: Callable  # (params, state) -> state with forces evaluated
     step: Callable  # (params, state, dt) -> state
+    # What a time loop should run: ``dshaft.packed.Stepper`` (set by
+    # ``dshaft.simulate.simulator``); ``step`` itself when None.
+    stepper: Any = None
 
 
 class Forces(NamedTuple):
@@ -47,17 +50,22 @@ def inertia(config: MechConfig, params, dtype) -> jax.Array:
     return 0.4 * masses(config, params) * radius**2
 
 
+def load_amplitude(load, load_params, t):
+    """The force per node of a force load at time t, N (along ``load.direction``)."""
+    amp = load_params["amplitude"]
+    if load.kind == "half_sine":
+        dur = load_params["duration"]
+        amp = amp * jnp.where((t >= 0) & (t <= dur), jnp.sin(jnp.pi * t / dur), 0.0)
+    return amp
+
+
 def load_forces(config: MechConfig, params, t, dtype) -> jax.Array:
     """Applied force loads at time t, (N, 3)."""
     total = jnp.zeros((config.n_particles, 3), dtype)
     for k, load in enumerate(config.loads):
         if load.kind == "velocity":
             continue
-        amp = params["loads"][k]["amplitude"]
-        if load.kind == "half_sine":
-            dur = params["loads"][k]["duration"]
-            amp = amp * jnp.where((t >= 0) & (t <= dur), jnp.sin(jnp.pi * t / dur), 0.0)
-        vec = amp * jnp.asarray(load.direction, dtype)
+        vec = load_amplitude(load, params["loads"][k], t) * jnp.asarray(load.direction, dtype)
         total = total.at[load.nodes].add(vec)
     return total
 

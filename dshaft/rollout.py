@@ -17,9 +17,17 @@ import jax
 
 
 def _repeat(step, params, state, dt, n: int):
-    """``n`` steps; chunks of ~sqrt(n), each rematerialised on the backward pass."""
+    """``n`` steps; chunks of ~sqrt(n), each rematerialised on the backward pass.
+
+    ``step`` is a step function or a ``dshaft.packed.Stepper``, whose steps run on
+    its packed state (converted once at each end of the ``n`` steps)."""
     if n == 0:
         return state
+    if hasattr(step, "pack"):
+        inner = _repeat(step.step, params, step.pack(params, state), dt, n)
+        # Without the barrier XLA fuses the conversion back into the loop's output
+        # and the loop runs 15 % slower.
+        return step.unpack(params, jax.lax.optimization_barrier(inner))
 
     def body(s, _):
         return step(params, s, dt), None
@@ -40,7 +48,8 @@ def _repeat(step, params, state, dt, n: int):
 
 
 def rollout(step, observe, params, state, n_samples: int, sample_every: int, dt):
-    """(final state, stacked observations with leading axis n_samples)."""
+    """(final state, stacked observations with leading axis n_samples); ``step`` as in
+    ``_repeat``."""
 
     def sample(s, _):
         s = _repeat(step, params, s, dt, sample_every)

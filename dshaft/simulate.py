@@ -93,9 +93,15 @@ def working_dtype():
 
 @functools.lru_cache(maxsize=64)
 def simulator(config):
-    """The (init, step) pair of a config, built once per distinct scene layout."""
+    """The (init, step, stepper) of a config, built once per distinct scene layout.
+
+    ``stepper`` is what time loops run (``dshaft.packed``: the stencil path's steps
+    on sub-lattice arrays between observations)."""
+    from dshaft import packed
+
     sim = integrate.make_step(config)
-    return integrate.Simulator(jax.jit(sim.init), sim.step)
+    return integrate.Simulator(jax.jit(sim.init), sim.step,
+                               packed.make_stepper(config, sim.step))
 
 
 @functools.lru_cache(maxsize=64)
@@ -263,7 +269,7 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, receivers=None,
         for size in _host_chunks(n_samples, config.n_particles, every):
             start = state
             while True:
-                roll = compiled_rollout(simulator(config).step, observe, size, every)
+                roll = compiled_rollout(simulator(config).stepper, observe, size, every)
                 new_state, obs = roll(params, start, dt_arr)
                 if not _overflowed(new_state):
                     break

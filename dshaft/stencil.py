@@ -29,8 +29,9 @@ and on parameter shapes only, so the compiled step holds one path or the other.
 Cost (issue 5): a full block whose particles are in lexicographic site order (every
 ``fcc_block``) maps to the sub-lattices by a reshape (``Layout.compact``): no gather
 per step and no scatter in its transpose; other lattices (a shaft in its soil) use
-index tables and a mask of occupied sites. The step leaves the stored energy to the
-observer (``elastic_energy``, called by ``integrate.energies``). Without dashpots
+index tables and a mask of occupied sites. Between observations the time loop runs
+on the sub-lattice arrays themselves (``dshaft.packed``), so neither conversion is
+paid per step. The step leaves the stored energy to the observer (``elastic_energy``, called by ``integrate.energies``). Without dashpots
 the bond forces carry a hand-written reverse pass (``_spring_forces``): the same
 24-family stencil applied to the cotangent (the bond stiffness matrices are
 symmetric), instead of the autodiff transpose of every slice, pad and product.
@@ -99,8 +100,13 @@ class StencilOutput(NamedTuple):
 
 
 def applicable(config) -> bool:
-    """Whether the config's bond forces can take the stencil path (static)."""
-    if not _ENABLED or getattr(config, "kind", "mechanics") != "mechanics":
+    """Whether the config's bond forces take the stencil path (static)."""
+    return _ENABLED and fits(config)
+
+
+def fits(config) -> bool:
+    """Whether the config's bond forces can take the stencil path, enabled or not."""
+    if getattr(config, "kind", "mechanics") != "mechanics":
         return False
     if not config.n_bonds or config.shear or config.rotations or config.breakage:
         return False
@@ -455,29 +461,21 @@ def _spring_forces(lay: Layout, kn, u):
     return springs(kn, _tuples(u))
 
 
-def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> StencilOutput:
-    """Total bond force per particle, (N, 3), its dashpot part and the stored energy.
-
-    ``disp``/``vel`` (N, 3) m and m/s from the reference lattice; ``mass`` (N,) kg.
-    Agrees with ``bonds.bond_forces`` summed over bonds to round-off. Dashpots are
-    traced only when ``config.dashpots``. ``energy=False`` leaves the energy out
-    (``energy`` is then None; ``elastic_energy`` gives it).
-    """
-    lay = layout(config)
-    dtype = disp.dtype
+def sub_forces(lay: Layout, params, u, w, m):
+    """Bond forces on the sub-lattices: ``u``/``w`` [basis][component] displacement
+    and velocity arrays, ``m`` [basis] masses (None when ``params["mass"]`` is a
+    scalar; any positive value on empty sites). Returns (force, damping) as
+    [basis][component] arrays, damping None without dashpots."""
+    dtype = u[0][0].dtype
     kn = jnp.asarray(params["kn"], dtype)
-    e_total = elastic_energy(config, params, disp) if energy else None
-    if not getattr(config, "dashpots", True):
+    if w is None:
         # Springs only: the kernel with the hand-written reverse pass.
-        force = _spring_forces(lay, kn, to_sub(lay, disp))
-        return StencilOutput(from_sub(lay, force), None, e_total)
-    u = _field(lay, to_sub(lay, disp))
-    w = _field(lay, to_sub(lay, vel))
+        return _spring_forces(lay, kn, u), None
+    u, w = _field(lay, u), _field(lay, w)
     zeta = jnp.asarray(params["damping"], dtype)
     occ = _occupancy(lay, dtype)
-    per_particle = jnp.ndim(params["mass"]) != 0
-    if per_particle:
-        m = _field(lay, [[x] for x in scalar_to_sub(lay, mass.astype(dtype))])
+    if m is not None:
+        m = _field(lay, [[x] for x in m])
     else:
         c_damp = 2.0 * zeta * jnp.sqrt(0.5 * jnp.asarray(params["mass"], dtype) * kn)
     force, damp = _zeros(lay, dtype), _zeros(lay, dtype)
@@ -489,7 +487,7 @@ def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> Stencil
         # of sep on the i end; v_approach = -rel / dist.
         rel = sum((_read(w.padded[fam.j][c], fam.delta)[box] - w.here[fam.i][c][box])
                   * sep[c] for c in range(3))
-        if per_particle:
+        if m is not None:
             m_i = m.here[fam.i][0][box]
             m_j = _read(m.padded[fam.j][0], fam.delta)[box]
             total = m_i + m_j if bonded is None else jnp.where(bonded > 0, m_i + m_j, 1.0)
@@ -497,4 +495,25 @@ def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> Stencil
         d_scale = _masked(c_damp * rel, bonded) / (dist * dist)
         _apply(lay, u, fam, _unbox(lay, fam, kn * iso + d_scale), force)
         _apply(lay, u, fam, _unbox(lay, fam, d_scale), damp)
-    return StencilOutput(from_sub(lay, force), from_sub(lay, damp), e_total)
+    return _tuples(force), _tuples(damp)
+
+
+def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> StencilOutput:
+    """Total bond force per particle, (N, 3), its dashpot part and the stored energy.
+
+    ``disp``/``vel`` (N, 3) m and m/s from the reference lattice; ``mass`` (N,) kg.
+    Agrees with ``bonds.bond_forces`` summed over bonds to round-off. Dashpots are
+    traced only when ``config.dashpots``. ``energy=False`` leaves the energy out
+    (``energy`` is then None; ``elastic_energy`` gives it).
+    """
+    lay = layout(config)
+    dtype = disp.dtype
+    e_total = elastic_energy(config, params, disp) if energy else None
+    dashpots = getattr(config, "dashpots", True)
+    w = to_sub(lay, vel) if dashpots else None
+    m = None
+    if dashpots and jnp.ndim(params["mass"]) != 0:
+        m = scalar_to_sub(lay, mass.astype(dtype))
+    force, damp = sub_forces(lay, params, to_sub(lay, disp), w, m)
+    return StencilOutput(from_sub(lay, force), None if damp is None else from_sub(lay, damp),
+                         e_total)

@@ -16,7 +16,7 @@ repo_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; then
     nvidia-smi -L
     # CUDA 12 wheels of jaxlib with their CUDA libraries from PyPI.
-    python -m pip install --quiet -U "jax[cuda12]"
+    python -m pip install --quiet "jax[cuda12]>=0.10,<0.11"  # the series pyproject pins
 else
     echo "gpu_bench: no NVIDIA GPU found (nvidia-smi missing or failing)" >&2
     if [[ "${DSHAFT_BENCH_ALLOW_CPU:-0}" != "1" ]]; then

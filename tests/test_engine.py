@@ -284,7 +284,7 @@ def test_run_compiles_once_for_new_parameter_values():
     scene = dshaft.scenes.ball_chain(n_balls=16)
     dshaft.run(scene, n_steps=40, dt=1e-3, receivers={"velocity": [3]})
     roll = simulate.compiled_rollout(
-        simulate.simulator(scene.config).step,
+        simulate.simulator(scene.config).stepper,
         simulate.observer(scene.config, (("velocity", (3,)),)), 40, 1)
     size = roll._cache_size()
     assert size >= 1
