@@ -78,19 +78,16 @@ def _observe_time(params, state):
 
 
 def forward_fn(config, n_steps: int, generic: bool = False):
-    """jit(params, state, dt) -> final state after ``n_steps`` velocity-Verlet steps,
-    traced on the stencil path where it applies (stepping the packed sub-lattice
-    state, as ``dshaft.run`` does), or on the generic path."""
+    """jit(params, state, dt) -> (final state after ``n_steps`` velocity-Verlet steps,
+    ...): ``dshaft.rollout`` with one observation at the end, as ``dshaft.run``
+    compiles it (on the stencil path stepping the packed sub-lattice state), traced on
+    the stencil path where it applies or, with ``generic``, on the generic path."""
     sim = integrate.make_step(config)
     stepper = packed.make_stepper(config, sim.step)
 
     def run(params, state, dt):
-        def body(_, s):
-            return stepper.step(params, s, dt)
-
-        inner = jax.lax.fori_loop(0, n_steps, body, stepper.pack(params, state))
-        # As in ``dshaft.rollout``: keeps the conversion out of the loop.
-        return stepper.unpack(params, jax.lax.optimization_barrier(inner))
+        return rollout(stepper, _observe_time, params, state, 1, n_steps, dt,
+                       keep_inner=True)
 
     if generic:
         with stencil.disabled():
@@ -173,7 +170,9 @@ def section_throughput(quick: bool, sizes) -> dict:
         # Large blocks run fewer steps (the rate is per step) so that the generic
         # path at 256k still fits a CPU run; the row states its step count.
         steps = 200 if quick or n > 100_000 else STEPS
-        repeats = 1 if quick or n > 100_000 else 2
+        # This 2-core machine's speed wanders by tens of per cent from one second to
+        # the next (noisy neighbours): the best of several runs is the stable figure.
+        repeats = 1 if quick else (2 if n > 100_000 else 4)
         for dtype_name in DTYPES:
             for generic in (True, False):
                 rows.append(throughput_case(n, dtype_name, generic, steps, repeats))
@@ -182,8 +181,9 @@ def section_throughput(quick: bool, sizes) -> dict:
             f"bonded FCC block ('100', free), d={SPACING} m, k={STIFFNESS:g} N/m, "
             f"m={MASS} kg, random velocities std {VELOCITY_STD} m/s (zero momentum), "
             f"dt={DT:g} s, {STEPS} steps (200 in --quick and above 100k particles; see "
-            "'steps') in one jitted fori_loop; best of 2 after a warm-up (1 in --quick "
-            "and above 100k); memory = XLA buffers of the compiled loop"
+            "'steps') through dshaft.rollout compiled as dshaft.run compiles it (one "
+            "observation at the end); best of 4 after a warm-up (2 above 100k, 1 in "
+            "--quick); memory = XLA buffers of the compiled loop"
         ),
         "rows": rows,
         "thermal": _optional("dshaft.thermal.bench", "thermal_benchmarks", quick,
@@ -298,8 +298,9 @@ def _preload_mpi() -> None:
             return
 
 
-def lammps_peer(scene, steps: int, dt: float) -> float | str:
-    """Seconds of LAMMPS's ``run`` (bond_style harmonic K = k/2, fix nve, 1 rank)."""
+def lammps_peer(scene, steps: int, dt: float, repeats: int = 1) -> float | str:
+    """Seconds of LAMMPS's ``run`` (bond_style harmonic K = k/2, fix nve, 1 rank),
+    the best of ``repeats`` consecutive runs."""
     _preload_mpi()
     try:
         from lammps import lammps
@@ -331,9 +332,12 @@ def lammps_peer(scene, steps: int, dt: float) -> float | str:
             else:
                 lmp.command("fix 1 all nve")
             lmp.command("run 0")
-            t0 = time.perf_counter()
-            lmp.command(f"run {steps} pre no post no")
-            return time.perf_counter() - t0
+            best = math.inf
+            for _ in range(repeats):  # the same best-of rule as dshaft's rows
+                t0 = time.perf_counter()
+                lmp.command(f"run {steps} pre no post no")
+                best = min(best, time.perf_counter() - t0)
+            return best
         finally:
             lmp.close()
 
@@ -352,6 +356,8 @@ def section_peers(quick: bool) -> dict:
         cases.insert(1, ("FCC block 256k", workload_block(_cells_for(256_000)), DT, 200))
     for name, scene, dt, n_steps in cases:
         n_p = scene.config.n_particles
+        # Best of 3 for dshaft and LAMMPS (the machine's speed wanders), 1 in --quick.
+        repeats = 1 if quick else 3
         ref = {}
         for dtype_name in DTYPES:
             for generic in (False, True):
@@ -359,7 +365,7 @@ def section_peers(quick: bool) -> dict:
                 params, state = _prepared(scene, dtype, generic)
                 dt_ = jnp.asarray(dt, dtype)
                 comp = forward_fn(scene.config, n_steps, generic)(params, state, dt_)
-                sec = _time_compiled(comp, (params, state, dt_), 1)
+                sec = _time_compiled(comp, (params, state, dt_), repeats)
                 path = ("generic" if generic or not stencil.applicable(scene.config)
                         else "stencil")
                 label = f"dshaft {path} {dtype_name}"
@@ -371,7 +377,8 @@ def section_peers(quick: bool) -> dict:
         best = max(ref.values())
         np_steps = max(10, n_steps // 10) if n_p > 1000 else n_steps
         peers = [
-            ("LAMMPS float64 1 rank", lammps_peer, (scene, n_steps, dt), n_steps),
+            ("LAMMPS float64 1 rank", lammps_peer, (scene, n_steps, dt, repeats),
+             n_steps),
             ("NumPy float64", numpy_peer, (scene, np_steps, dt), np_steps),
             ("jax-md nve float32", jaxmd_peer, (scene, n_steps, dt, jnp.float32),
              n_steps),
@@ -397,7 +404,8 @@ def section_peers(quick: bool) -> dict:
             "step); LAMMPS: data file "
             "with the same atoms, bonds and velocities, units lj, bond_style harmonic "
             "K = k/2, pair_style zero (neighbour list built once), fix nve, timed "
-            "around 'run N pre no post no' after a 'run 0' set-up, on one rank; "
+            "around 'run N pre no post no' after a 'run 0' set-up, on one rank; dshaft "
+            "and LAMMPS: best of 3 runs (1 in --quick); "
             "jax-md: simulate.nve with E = sum k/2 (|r_ij| - d)^2, jitted fori_loop; "
             "ratio = best dshaft rate / peer rate"
         ),
@@ -412,13 +420,14 @@ def _timed_run(config, params, state, dt, n_steps, observe, n_samples, dtype):
     every = max(1, n_steps // n_samples)
     n_samples = n_steps // every
     step = simulator(config).stepper
-    fn = jax.jit(lambda p, s, h: rollout(step, observe, p, s, n_samples, every, h))
+    fn = jax.jit(lambda p, s, h: rollout(step, observe, p, s, n_samples, every, h,
+                                         keep_inner=True))  # as dshaft.run does
     args = (params, state, jnp.asarray(dt, dtype))
     out = fn(*args)
     jax.block_until_ready(out)
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn(*args))
-    return time.perf_counter() - t0, out, every
+    return time.perf_counter() - t0, out[:2], every
 
 
 def chain_exact(n, k, m, v_top, times):

@@ -114,3 +114,25 @@ def test_scenes_outside_the_stencil_keep_the_plain_step():
     params, state = simulate.prepare(scene, jnp.float64)
     assert not packed.applicable(scene.config, params)
     assert simulate.simulator(scene.config).stepper.pack(params, state) is state
+
+
+def test_partial_lattice_forces_match_the_generic_law():
+    # The index-table layout (not a full block) against the gather/scatter path.
+    from dshaft import integrate
+
+    scene = _scene(hole=True, per_particle_mass=True)
+    cfg = scene.config
+    params, state = simulate.prepare(scene, jnp.float64)
+    rng = np.random.default_rng(6)
+    disp = jnp.asarray(rng.normal(0, 1e-3, state.displacement.shape))
+    vel = jnp.asarray(rng.normal(0, 0.3, state.displacement.shape))
+
+    def forces(p, s, d, v):
+        return integrate.compute_forces(cfg, p, d, v, None, s, 1e-5)
+
+    fast = jax.jit(forces)(params, state, disp, vel)
+    with stencil.disabled():
+        slow = jax.jit(lambda *a: forces(*a))(params, state, disp, vel)
+    for a, b in ((fast.force, slow.force), (fast.damping, slow.damping)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * float(jnp.abs(b).max()))
+    np.testing.assert_allclose(fast.elastic, slow.elastic, rtol=1e-12)
