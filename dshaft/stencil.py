@@ -235,22 +235,24 @@ def layout(config) -> Layout | None:
 # --- moving between particle arrays and sub-lattice arrays --------------------------
 
 
+def scalar_to_sub(lay: Layout, values):
+    """(N, ...) particle values -> [basis] (nx, ny, nz, ...) arrays (zeros on empty
+    sites)."""
+    nx, ny, nz = lay.cells
+    rest = values.shape[1:]
+    if lay.compact:
+        r = values.reshape((nx, 2, ny, 2, nz) + rest)
+        return [r[:, bx, :, by] for bx, by in _BASIS_XY]
+    pad = jnp.zeros((1,) + rest, values.dtype)
+    grid = jnp.concatenate([values, pad])[lay.particle_of_site]
+    grid = grid.reshape((4,) + lay.cells + rest)
+    return [grid[b] for b in range(4)]
+
+
 def to_sub(lay: Layout, values):
     """(N, 3) particle values -> [basis][component] (nx, ny, nz) arrays (zeros on
     empty sites)."""
-    nx, ny, nz = lay.cells
-    if lay.compact:
-        r = values.reshape(nx, 2, ny, 2, nz, 3)
-        return [[r[:, bx, :, by, :, c] for c in range(3)] for bx, by in _BASIS_XY]
-    pad = jnp.zeros((1, 3), values.dtype)
-    grid = jnp.concatenate([values, pad])[lay.particle_of_site]
-    grid = grid.reshape((4,) + lay.cells + (3,))
-    return [[grid[b, ..., c] for c in range(3)] for b in range(4)]
-
-
-def scalar_to_sub(lay: Layout, values):
-    """(N,) particle values -> [basis] (nx, ny, nz) arrays."""
-    return [x[0] for x in to_sub(lay, jnp.stack([values] * 3, axis=-1))]
+    return [[x[..., c] for c in range(3)] for x in scalar_to_sub(lay, values)]
 
 
 def from_sub(lay: Layout, arrays):
