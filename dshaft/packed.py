@@ -110,12 +110,14 @@ def make_stepper(config, flat_step: Callable) -> Stepper:
     lay = stencil.layout(config)
     tmap = jax.tree_util.tree_map
     occupancy = lay.occupancy.astype(bool)
-    fixed = np.zeros(occupancy.shape, bool).reshape(-1)
-    fixed[lay.site_of_particle[np.asarray(config.fixed, bool)]] = True
-    fixed = fixed.reshape(occupancy.shape)
-    driven = np.zeros(occupancy.shape, bool).reshape(-1)
-    driven[lay.site_of_particle[driven_mask(config)]] = True
-    driven = driven.reshape(occupancy.shape)
+
+    def on_sites(particle_mask):
+        """(4, nx, ny, nz) bool: the sites of the particles where the mask is set."""
+        out = np.zeros(occupancy.size, bool)
+        out[lay.site_of_particle[np.asarray(particle_mask, bool)]] = True
+        return out.reshape(occupancy.shape)
+
+    fixed, driven = on_sites(config.fixed), on_sites(driven_mask(config))
     loads = [(k, load, _sites(lay, load.nodes)) for k, load in enumerate(config.loads)]
     force_loads = [x for x in loads if x[1].kind != "velocity"]
     velocity_loads = [x for x in loads if x[1].kind == "velocity"]
@@ -179,9 +181,7 @@ def make_stepper(config, flat_step: Callable) -> Stepper:
         v_half = kinematic(params, kick(s.velocity, s.force, m, 0.5 * dt))
         disp = tmap(lambda u, v: u + dt * v, s.displacement, v_half)
         dashpots = config.dashpots
-        m_sub = None
-        if dashpots and jnp.ndim(params["mass"]) != 0:
-            m_sub = list(m)
+        m_sub = list(m) if dashpots and isinstance(m, tuple) else None
         force, damp = stencil.sub_forces(lay, params, disp, v_half if dashpots else None,
                                          m_sub)
         if config.gravity:
