@@ -33,7 +33,8 @@ import numpy as np
 
 import dshaft
 from calibration.fit import _bar, make_optimizer
-from dshaft import checks, scenes, timestep
+from dshaft import checks, scenes
+from dshaft._util import concrete
 from dshaft.contacts.hertz import effective_moduli
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
@@ -97,12 +98,12 @@ class RestitutionFit:
 def contact_time_estimate(scene, velocity: float) -> float:
     """Undamped contact time (s) used to size the step; see the module docstring."""
     p = scene.params
-    mass = float(np.asarray(timestep.concrete(p["mass"])))
+    mass = float(np.asarray(concrete(p["mass"])))
     m_star = 0.5 * mass
     if scene.config.contact == "linear":
-        return math.pi * math.sqrt(m_star / float(timestep.concrete(p["kn"])))
-    e_star, _ = effective_moduli(float(timestep.concrete(p["youngs"])),
-                                 float(timestep.concrete(p["poisson"])))
+        return math.pi * math.sqrt(m_star / float(concrete(p["kn"])))
+    e_star, _ = effective_moduli(float(concrete(p["youngs"])),
+                                 float(concrete(p["poisson"])))
     r_star = 0.5 * float(scene.config.radius[0])
     return 2.87 * (m_star**2 / (r_star * e_star**2 * velocity)) ** 0.2
 
@@ -114,7 +115,7 @@ def measure_restitution(scene, velocity: float, steps_per_contact: int = STEPS_P
     ``scene`` is a ``binary_collision`` scene with approach speed ``velocity`` (m/s).
     """
     t_est = contact_time_estimate(scene, velocity)
-    zeta = float(np.asarray(timestep.concrete(scene.params["damping"])))
+    zeta = float(np.asarray(concrete(scene.params["damping"])))
     dt = t_est / steps_per_contact
     # Record length in quarter contact times, so that nearby damping ratios and
     # impact speeds reuse one compiled run (n_steps depends on the factor only).
@@ -127,18 +128,18 @@ def measure_restitution(scene, velocity: float, steps_per_contact: int = STEPS_P
         result = dshaft.run(scene, n_steps=n_steps, dt=dt,
                             receivers={"position": [0, 1], "velocity": [0, 1]})
         sims += 1
-        gap = np.asarray(timestep.concrete(result.receivers["position"][:, 1, 2]
+        gap = np.asarray(concrete(result.receivers["position"][:, 1, 2]
                                            - result.receivers["position"][:, 0, 2]))
         gap = gap - 2.0 * radius
         vel = result.receivers["velocity"]
-        rel_end = float(timestep.concrete(vel[-1, 1, 2] - vel[-1, 0, 2]))
+        rel_end = float(concrete(vel[-1, 1, 2] - vel[-1, 0, 2]))
         if gap[-1] > 0 and rel_end > 0:
             break
         duration *= 1.5
     else:
         raise InputError("the spheres did not separate; the damping ratio is too large "
                          "for a rebound (e -> 0)")
-    times = np.asarray(timestep.concrete(result.times))
+    times = np.asarray(concrete(result.times))
     inside = np.nonzero(gap <= 0)[0]
     last = int(inside[-1]) if inside.size else 0
     t0, t1, g0, g1 = times[last], times[last + 1], gap[last], gap[last + 1]

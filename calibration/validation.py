@@ -20,7 +20,7 @@ import numpy as np
 
 import dshaft
 from calibration import wave_speed as ws
-from dshaft.validate import make_case
+from dshaft.validation.case import make_case
 
 
 def time_of_flight_speed(fit, mode: str = "p", width: float = 48.0,

@@ -54,10 +54,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import checks, lattice, scenes, timestep
+from dshaft import checks, lattice, scenes
+from dshaft._util import concrete
 from dshaft.errors import InputError
 from dshaft.rollout import rollout
-from dshaft.simulate import simulator
+from dshaft.mechanics.simulator import make_simulator
 
 DEFAULT_WIDTH = 24.0  # pulse width W in units of the spacing d
 N_SAMPLES = 160  # record samples over t_end (40 per pulse duration W / c_nom)
@@ -181,7 +182,7 @@ def nominal_coefficients(spec: Specimen) -> tuple[float, float]:
     ks (I - n n^T)`` over the 12 bonds of a node (r_b in units of d). ``f`` is 1,
     or 0.85 for a bar (roughly sqrt(E/M) of the lattice). Only places the window.
     """
-    rot = lattice._ROTATIONS[spec.orientation]
+    rot = lattice.ROTATIONS[spec.orientation]
     vectors = (lattice.NEIGHBOUR_VECTORS / math.sqrt(2.0)) @ rot.T
     a_n = a_s = 0.0
     c = spec.component
@@ -214,7 +215,7 @@ def speed_function(spec: Specimen, every: int):
     run covers ``N_SAMPLES * every`` steps, which should reach ``t_end`` (s).
     """
     config = spec.scene.config
-    sim = simulator(config)
+    sim = make_simulator(config, spec.scene.params)
     state0 = spec.scene.state
     idx = np.asarray(spec.layers[0] + spec.layers[1], np.int64)
     n1 = len(spec.layers[0])
@@ -232,7 +233,7 @@ def speed_function(spec: Specimen, every: int):
             state0,
         )
         state = sim.init(params, state)
-        _, record = rollout(sim.stepper, observe, params, state, N_SAMPLES, every, dt)
+        _, record = rollout(sim, observe, params, state, N_SAMPLES, every, dt)
         times = dt * every * jnp.arange(1, N_SAMPLES + 1, dtype=dtype)
         taper_start = t_end - 0.125 * t_end
         phase = jnp.clip((times - taper_start) / (t_end - taper_start), 0.0, 1.0)
@@ -270,7 +271,7 @@ def _dtype():
 def run_speed(spec: Specimen, params: dict, c_nom: float, dt: float | None = None):
     """One measurement: (speed, dt used, every) with the window placed at ``c_nom``."""
     dtype = _dtype()
-    mass, kn, ks = (float(timestep.concrete(params[k])) for k in ("mass", "kn", "ks"))
+    mass, kn, ks = (float(concrete(params[k])) for k in ("mass", "kn", "ks"))
     dt_max = float(stable_dt(spec, mass, kn, ks if spec.scene.config.shear else 0.0))
     t_end = 4.0 * spec.width / c_nom
     every = steps_per_sample(spec, t_end, dt_max if dt is None else float(dt))
@@ -315,14 +316,14 @@ def measure_wave_speed(scene, direction: str = "z", mode: str = "p",
                           bool(config.shear), bool(config.rotations), float(width))
     params = specimen_params(scene.params, _dtype())
     if speed_hint is None:
-        conc = {k: float(timestep.concrete(params[k])) for k in ("mass", "kn", "ks")}
+        conc = {k: float(concrete(params[k])) for k in ("mass", "kn", "ks")}
         speed_hint = nominal_speed(spec, conc["mass"], conc["kn"],
                                    conc["ks"] if config.shear else 0.0)
     else:
         checks.positive("speed_hint", speed_hint, "m/s")
     c, step, _ = run_speed(spec, params, float(speed_hint), dt)
     sims = 1
-    value = float(timestep.concrete(c))
+    value = float(concrete(c))
     if not 0.8 <= value / speed_hint <= 1.3:
         # The window was placed for another speed: once more, centred on this one.
         speed_hint = value

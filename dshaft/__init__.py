@@ -1,7 +1,8 @@
 """dshaft: a differentiable JAX simulator for drilled concrete shafts.
 
 Public names: ``scenes`` (builders), ``run``, ``relax``, ``load``, ``thermal``,
-``Scene``, ``Result``, and the error types.
+``stress``, ``make_simulator``, ``Scene``, ``Result``, ``Relaxed``, ``Simulator``,
+``Backend``, the error types and ``__version__``.
 """
 
 import warnings
@@ -11,29 +12,24 @@ warnings.filterwarnings(
     "ignore", message="scatter inputs have incompatible types", category=FutureWarning
 )
 
-from dshaft import scenes  # noqa: E402
+from dshaft import scenes, thermal  # noqa: E402
+from dshaft._version import __version__  # noqa: E402
 from dshaft.errors import InputError, SimulationError, StabilityError  # noqa: E402
-from dshaft.relaxation import Relaxed, relax  # noqa: E402
+from dshaft.io import load  # noqa: E402
+from dshaft.mechanics import stress  # noqa: E402
+from dshaft.mechanics.relaxation import Relaxed, relax  # noqa: E402
+from dshaft.mechanics.simulator import (  # noqa: E402
+    Backend,
+    PerformanceWarning,
+    Simulator,
+    make_simulator,
+)
+from dshaft.result import Result  # noqa: E402
+from dshaft.run import run  # noqa: E402
 from dshaft.scene import Scene  # noqa: E402
-from dshaft.simulate import Result, run  # noqa: E402
-
-__version__ = "0.1.0"
-
-
-def __getattr__(name):
-    # Heavier pieces load on first use.
-    if name == "load":
-        from dshaft.io import load
-
-        return load
-    if name == "thermal":
-        import dshaft.thermal as thermal
-
-        return thermal
-    raise AttributeError(f"module 'dshaft' has no attribute {name!r}")
-
 
 __all__ = [
-    "scenes", "run", "relax", "load", "thermal", "Scene", "Result", "Relaxed",
-    "InputError", "SimulationError", "StabilityError",
+    "Backend", "InputError", "PerformanceWarning", "Relaxed", "Result", "Scene",
+    "SimulationError", "Simulator", "StabilityError", "__version__", "load",
+    "make_simulator", "relax", "run", "scenes", "stress", "thermal",
 ]

@@ -45,7 +45,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _run(args) -> int:
     import dshaft
-    from dshaft.io import read_scene_file
+    from dshaft.scenes.files import read_scene_file
 
     scene, run_kwargs = read_scene_file(args.scene)
     try:
@@ -78,11 +78,11 @@ def main(argv=None) -> int:
         if args.command == "run":
             return _run(args)
         if args.command == "validate":
-            from dshaft.validate import main as validate_main
+            from dshaft.validation.cli import main as validate_main
 
             return validate_main(args)
         if args.command == "bench":
-            from dshaft.bench import main as bench_main
+            from dshaft.bench.sections import main as bench_main
 
             return bench_main(args)
         if args.command == "calibrate":

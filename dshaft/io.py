@@ -1,4 +1,4 @@
-"""HDF5 results (h5py) and TOML scene files.
+"""HDF5 result files (h5py). TOML scene files are read by ``dshaft.scenes.files``.
 
 A result file holds:
 
@@ -18,11 +18,14 @@ A result file holds:
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
+import h5py
 import numpy as np
 
+from dshaft import params as schema
+from dshaft._util import concrete
+from dshaft._version import __version__
 from dshaft.errors import InputError
 
 UNITS = {
@@ -34,15 +37,7 @@ UNITS = {
     "temperature": "degC",
     "hydration": "1",
 }
-PARAM_UNITS = {
-    "mass": "kg", "kn": "N/m", "ks": "N/m", "damping": "1", "friction": "1",
-    "eps_max": "m", "gravity": "m/s^2", "youngs": "Pa", "poisson": "1",
-}
-
-
 def _np(x):
-    from dshaft.timestep import concrete
-
     v = concrete(x)
     return np.asarray(v if v is not None else x)
 
@@ -67,23 +62,13 @@ def _write_params(group, params, prefix=""):
             for k, item in enumerate(value):
                 if isinstance(item, dict):
                     _write_params(group, item, prefix=f"{name}[{k}].")
-        else:
-            try:
-                arr = _np(value)
-            except Exception:
-                continue
-            if arr.dtype.kind not in "fiub":
-                continue
-            ds = group.create_dataset(name, data=arr)
-            ds.attrs["unit"] = PARAM_UNITS.get(key, "")
+        elif value is not None and not isinstance(value, str):
+            ds = group.create_dataset(name, data=_np(value))
+            ds.attrs["unit"] = schema.unit(key)
 
 
 def save_result(result, path) -> None:
     """Write a ``dshaft.Result`` to HDF5 (layout in the module docstring)."""
-    import h5py
-
-    from dshaft import __version__
-
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -130,8 +115,6 @@ class LoadedResult:
 
 def load(path) -> LoadedResult:
     """Read a file written by ``Result.save``; a missing or foreign file raises."""
-    import h5py
-
     path = Path(path)
     if not path.exists():
         raise InputError(f"result file {str(path)!r} does not exist")
@@ -163,56 +146,3 @@ def load(path) -> LoadedResult:
             summary=json.loads(f.attrs["summary"]),
             version=str(f.attrs["dshaft_version"]),
         )
-
-
-# --- TOML scenes -----------------------------------------------------------------
-
-RUN_KEYS = ("duration", "n_steps", "dt", "receivers", "sample_every", "probes", "safety")
-
-
-def read_scene_file(path):
-    """(scene, run kwargs) from a TOML file with [scene] builder = ... and [run]."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"scene file {str(path)!r} does not exist")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{str(path)!r} is not valid TOML: {exc}") from None
-    return scene_from_dict(doc, where=str(path))
-
-
-def scene_from_dict(doc: dict, where: str = "scene file"):
-    import inspect
-
-    from dshaft import checks, scenes
-
-    checks.unknown_keys(f"{where} (top level)", doc, ["scene", "run"])
-    if "scene" not in doc or "builder" not in doc["scene"]:
-        raise InputError(f"{where}: needs a [scene] table with builder = \"...\"")
-    spec = dict(doc["scene"])
-    name = spec.pop("builder")
-    builders = list(scenes.BUILDERS)
-    checks.choice(f"{where}: [scene] builder", name, builders)
-    fn = getattr(scenes, name)
-    valid = [p for p in inspect.signature(fn).parameters]
-    checks.unknown_keys(f"{where}: [scene] for {name}", spec, valid)
-    spec = _build_nested(name, spec)
-    try:
-        scene = fn(**spec)
-    except TypeError as exc:
-        raise InputError(f"{where}: [scene] {exc}") from None
-    run = dict(doc.get("run", {}))
-    checks.unknown_keys(f"{where}: [run]", run, RUN_KEYS)
-    return scene, run
-
-
-def _build_nested(builder: str, spec: dict) -> dict:
-    """Tables inside [scene] (e.g. [scene.mix], [scene.soil]) become their objects."""
-    if builder == "drilled_shaft":
-        from dshaft import thermal
-
-        for key, cls in (("mix", "Mix"), ("soil", "Soil")):
-            if isinstance(spec.get(key), dict):
-                spec[key] = thermal.from_table(cls, spec[key], where=f"[scene.{key}]")
-    return spec

@@ -1,22 +1,38 @@
 """The one time-loop driver: ``lax.scan`` with an observe hook and checkpointing.
 
-``rollout(step, observe, params, state, n_samples, sample_every, dt)`` runs
-``n_samples * sample_every`` steps and records ``observe(params, state)`` after each
-block of ``sample_every`` steps. Under ``jax.grad`` the block is split into
-``jax.checkpoint``-ed chunks of about sqrt(steps) so that memory grows like the square
-root of the number of steps rather than linearly (the classic two-level scheme of
-Griewank's checkpointing).
+``rollout(loop, observe, params, state, n_samples, sample_every, dt)`` runs
+``n_samples * sample_every`` steps of ``loop.step`` and records
+``observe(params, state)`` after each block of ``sample_every`` steps. ``loop`` is a
+``Simulator`` (``dshaft.mechanics.simulator``) or a ``Loop``: the scan carries
+whatever ``loop.pack`` returns (the stencil's sub-lattice arrays, say) and
+``loop.unpack`` turns it back for each observation and at the end. Under
+``jax.grad`` each block is split into ``jax.checkpoint``-ed chunks of about
+sqrt(steps), so that memory grows like the square root of the number of steps
+(the classic two-level scheme of Griewank's checkpointing).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from typing import Callable, NamedTuple
 
 import jax
 
 
-def _repeat(step, params, state, dt, n: int):
+def _identity(params, state):
+    return state
+
+
+class Loop(NamedTuple):
+    """A bare step function as a rollout loop (no change of layout)."""
+
+    step: Callable  # (params, state, dt) -> state
+    pack: Callable = _identity
+    unpack: Callable = _identity
+
+
+def repeat(step, params, state, dt, n: int):
     """``n`` steps of ``step(params, state, dt)``; chunks of ~sqrt(n), each
     rematerialised on the backward pass."""
     if n == 0:
@@ -40,54 +56,55 @@ def _repeat(step, params, state, dt, n: int):
     return state
 
 
-def _stepper(step):
-    """(pack, step, unpack) of a ``dshaft.packed.Stepper``, or identities."""
-    if hasattr(step, "pack"):
-        return step.pack, step.step, step.unpack
-    return (lambda p, s: s), step, (lambda p, s: s)
-
-
-def rollout(step, observe, params, state, n_samples: int, sample_every: int, dt,
+def rollout(loop, observe, params, state, n_samples: int, sample_every: int, dt,
             keep_inner: bool = False):
     """(final state, stacked observations with leading axis n_samples).
 
-    ``step`` is a step function or a ``dshaft.packed.Stepper``: then the loop carries
-    its packed state, unpacked for each observation and at the end. ``keep_inner``
-    returns that carry as a third output: a jitted caller that returns it too (and
-    drops it) runs the loop 15-20 % faster on the stencil path, because XLA then
-    places the loop's buffers apart from the temporaries (measured on a 32k block;
-    the loop bodies compile identically either way).
+    ``keep_inner`` returns the loop's carry (its own layout) as a third output: a
+    jitted caller that returns it too (and drops it) runs the loop 15-20 % faster on
+    the stencil path, because XLA then places the loop's buffers apart from the
+    temporaries (measured on a 32k block; the loop bodies compile identically
+    either way).
     """
-    pack, inner_step, unpack = _stepper(step)
 
     def sample(s, _):
-        s = _repeat(inner_step, params, s, dt, sample_every)
-        return s, observe(params, unpack(params, s))
+        s = repeat(loop.step, params, s, dt, sample_every)
+        return s, observe(params, loop.unpack(params, s))
 
     if n_samples > 1:
         # Keep only the sample boundaries; with one sample this outer level would
         # just recompute the whole forward pass once more under jax.grad.
         sample = jax.checkpoint(sample)
-    inner, obs = jax.lax.scan(sample, pack(params, state), None, length=n_samples)
-    final = unpack(params, inner)
+    inner, obs = jax.lax.scan(sample, loop.pack(params, state), None, length=n_samples)
+    final = loop.unpack(params, inner)
     return (final, obs, inner) if keep_inner else (final, obs)
 
 
-@functools.lru_cache(maxsize=128)
-def compiled_rollout(step, observe, n_samples: int, sample_every: int):
-    """A jitted rollout for fixed sizes, (params, state, dt) -> (final state,
-    observations); ``step``/``observe`` must be cached callables."""
+class CompiledRollout:
+    """A jitted rollout for fixed sizes: ``(params, state, dt) -> (final state,
+    observations)``. ``traces`` counts how often it was traced (compiled), for the
+    compiles-once tests; ``lower`` lowers it like ``jax.jit``'s."""
 
-    def run(params, state, dt):
-        return rollout(step, observe, params, state, n_samples, sample_every, dt,
-                       keep_inner=True)
+    def __init__(self, loop, observe, n_samples: int, sample_every: int):
+        self.traces = 0
 
-    jitted = jax.jit(run)
+        def run(params, state, dt):
+            self.traces += 1  # runs only while tracing
+            return rollout(loop, observe, params, state, n_samples, sample_every, dt,
+                           keep_inner=True)
 
-    def call(params, state, dt):
-        final, obs, _ = jitted(params, state, dt)
+        self._jitted = jax.jit(run)
+
+    def __call__(self, params, state, dt):
+        final, obs, _ = self._jitted(params, state, dt)
         return final, obs
 
-    call._cache_size = jitted._cache_size  # for the compile-once tests
-    call.lower = jitted.lower
-    return call
+    def lower(self, params, state, dt):
+        return self._jitted.lower(params, state, dt)
+
+
+@functools.lru_cache(maxsize=128)
+def compiled_rollout(loop, observe, n_samples: int, sample_every: int) -> CompiledRollout:
+    """The ``CompiledRollout`` of a loop and observer (both cached objects, so
+    that equal requests share one compiled program)."""
+    return CompiledRollout(loop, observe, n_samples, sample_every)

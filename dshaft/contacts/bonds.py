@@ -13,12 +13,32 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from dshaft._util import concrete
+from dshaft.params import Param
 from dshaft.contacts.kinematics import (
     dashpot_coefficient,
     pair_geometry,
     tangential_spring,
 )
+
+PARAMS = (
+    Param("kn", "N/m", 0.0, "normal bond stiffness k_n (seed eq. 5.26)", per_bond=True),
+    Param("ks", "N/m", 0.0, "shear bond stiffness k_s", per_bond=True),
+    Param("damping", "1", 0.0, "damping ratio zeta of the normal dashpot (seed eq. 5.28)",
+          per_bond=True, enables="dashpots"),
+    Param("friction", "1", 0.0, "Coulomb cap on the shear springs, f"),
+    Param("eps_max", "m", float("inf"), "bond tension cut-off (seed eq. 5.26)"),
+)
+
+
+def pair_stiffness(config, params):
+    """(kn, ks) of every bond, (B,) N/m, for the critical time step."""
+    n_b = config.n_bonds
+    kn = np.broadcast_to(concrete(params["kn"]), (n_b,))
+    ks = np.broadcast_to(concrete(params["ks"]), (n_b,)) if config.shear else 0.0 * kn
+    return kn, ks
 
 
 class BondOutput(NamedTuple):

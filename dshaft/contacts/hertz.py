@@ -52,10 +52,20 @@ accumulated relative displacement.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
+from dshaft._util import concrete
 from dshaft.contacts.kinematics import safe_norm
+from dshaft.contacts.law import ContactLaw
+from dshaft.params import Param
 
-PARAMS = ("youngs", "poisson", "damping", "friction")
+PARAMS = (
+    Param("youngs", "Pa", 0.0, "Young's modulus E of the spheres (seed eq. 5.22)"),
+    Param("poisson", "1", 0.0, "Poisson ratio nu of the spheres"),
+    Param("damping", "1", 0.0, "damping ratio zeta of the Tsuji dashpot",
+          enables="dashpots"),
+    Param("friction", "1", 0.0, "Coulomb friction coefficient f"),
+)
 
 
 def _safe_sqrt(x):
@@ -212,3 +222,29 @@ def pair(params, geom, history, dt, friction, shear_on):
         dissipated = dissipated + slip
         energy = energy + e_t
     return force + tangential, tangential, history, dissipated, energy
+
+
+def pair_stiffness(config, params, i, j, mass, velocity):
+    """(kn, ks) of every candidate pair: the Hertz tangent ``2 E* a`` and the
+    Mindlin ``8 a / S`` at the largest overlap this scene can produce, bounded by
+    all the kinetic energy of the fastest approach going into one contact, or by
+    the static overlap under the weight of everything (a generous bound)."""
+    radius = config.radius
+    youngs, poisson = float(concrete(params["youngs"])), float(concrete(params["poisson"]))
+    e_star, compliance = effective_moduli(youngs, poisson)
+    r_star = radius[i] * radius[j] / (radius[i] + radius[j])
+    m_star = mass[i] * mass[j] / (mass[i] + mass[j])
+    vel = np.zeros((1, 3)) if velocity is None else np.asarray(concrete(velocity))
+    v_max = float(np.max(np.linalg.norm(vel, axis=1), initial=0.0)) * 2.0 + 1e-12
+    delta_kin = (15.0 * m_star * v_max**2 / (16.0 * e_star * np.sqrt(r_star))) ** 0.4
+    g = float(concrete(params.get("gravity", 0.0))) if config.gravity else 0.0
+    weight = mass.sum() * g
+    delta_grav = (3.0 * weight / (4.0 * e_star * np.sqrt(r_star))) ** (2.0 / 3.0)
+    delta = np.maximum(np.maximum(delta_kin, delta_grav), 1e-6 * r_star)
+    a = np.sqrt(r_star * delta)
+    kn = 2.0 * e_star * a
+    ks = 8.0 * a / compliance if config.shear else 0.0 * kn
+    return kn, ks
+
+
+LAW = ContactLaw("hertz", PARAMS, init_history, pair, pair_stiffness)

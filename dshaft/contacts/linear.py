@@ -10,9 +10,20 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from dshaft.contacts.kinematics import dashpot_coefficient, tangential_spring
+import numpy as np
 
-PARAMS = ("kn", "ks", "damping")
+from dshaft._util import concrete
+from dshaft.contacts.kinematics import dashpot_coefficient, tangential_spring
+from dshaft.contacts.law import ContactLaw
+from dshaft.params import Param
+
+PARAMS = (
+    Param("kn", "N/m", 0.0, "normal stiffness k_n (seed eq. 5.26)", per_bond=True),
+    Param("ks", "N/m", 0.0, "shear stiffness k_s", per_bond=True),
+    Param("damping", "1", 0.0, "damping ratio zeta of the normal dashpot (seed eq. 5.28)",
+          per_bond=True, enables="dashpots"),
+    Param("friction", "1", 0.0, "Coulomb friction coefficient f"),
+)
 
 
 def init_history(shape, dtype):
@@ -38,3 +49,13 @@ def pair(params, geom, history, dt, friction, shear_on):
         dissipated = dissipated + slip
         energy = energy + e_t
     return force + tangential, tangential, history, dissipated, energy
+
+
+def pair_stiffness(config, params, i, j, mass, velocity):
+    """(kn, ks) of every candidate pair: the constant spring stiffnesses."""
+    kn = np.full(len(i), float(concrete(params["kn"])))
+    ks = np.full(len(i), float(concrete(params["ks"]))) if config.shear else 0.0 * kn
+    return kn, ks
+
+
+LAW = ContactLaw("linear", PARAMS, init_history, pair, pair_stiffness)

@@ -8,6 +8,6 @@ are ``dshaft.scenes.drilled_shaft``, ``thermal_slab`` and ``thermal_cylinder``.
 
 from dshaft.thermal.hydration import Mix, Soil, from_table
 from dshaft.thermal.run import cage_probes, run_thermal
-from dshaft.thermal.scenes import daily_cycle
+from dshaft.thermal.air import daily_cycle
 
 __all__ = ["Mix", "Soil", "cage_probes", "daily_cycle", "from_table", "run_thermal"]

@@ -27,9 +27,8 @@ import dataclasses
 import numpy as np
 
 from dshaft.errors import InputError
-from dshaft.lattice import _HALF, NEIGHBOUR_VECTORS, SQRT2
+from dshaft.lattice import HALF_VECTORS, NEIGHBOUR_VECTORS, SQRT2
 
-HALF_VECTORS = _HALF  # the six bond directions stored per node, half-cell units
 UNIT_VECTORS = NEIGHBOUR_VECTORS / SQRT2  # the 12 unit bond directions
 
 

@@ -81,7 +81,6 @@ class ThermalConfig(StaticArrays):
     peak_mask: np.ndarray
     symmetry_factor: float
     dims: tuple
-    kind: str = "thermal"
 
     @property
     def n_particles(self) -> int:
@@ -405,7 +404,7 @@ def hydration_box(config: ThermalConfig, params=None) -> tuple:
         return full_box(config)
     g = config.grid
     if config.radius_profile and params is not None:
-        from dshaft.timestep import concrete
+        from dshaft._util import concrete
 
         radius = concrete(params.get("radius"))
         if radius is None:
@@ -542,7 +541,7 @@ def critical_dt(config: ThermalConfig, params) -> float:
     """min over free nodes of C_i / (sum_j G_ij + h A_i), s, at the most demanding
     state (k at alpha = 0; rho c at alpha = alpha_u and T = 0 C for van Breugel).
     None when the params have no concrete value (under jit)."""
-    from dshaft.timestep import concrete
+    from dshaft._util import concrete
 
     p = {k: concrete(v) for k, v in params.items()}
     if any(v is None for v in p.values()):

@@ -26,22 +26,12 @@ from dshaft import checks
 from dshaft.errors import InputError
 from dshaft.thermal import network
 from dshaft.thermal.geometry import nearest_nodes
-from dshaft.timestep import concrete
+from dshaft._util import concrete, working_dtype
+from dshaft.result import HostLoop, Result, ThermalFinal
 
 SAFETY = 0.95  # default step as a fraction of the monotonicity limit
 LIMIT_PEAK_C = 70.0
 LIMIT_DIFFERENCE_C = 20.0
-
-
-@dataclasses.dataclass
-class ThermalFinal:
-    """Last state: ``temperature`` (N,) degC, ``hydration`` (N,), ``position`` (N, 3) m
-    of the modelled nodes (flat C order of the grid), ``state`` the full grid state."""
-
-    temperature: Any
-    hydration: Any
-    position: Any
-    state: Any
 
 
 def _domain(config):
@@ -218,8 +208,8 @@ def _chunks(n_samples, work_per_sample, target=2e8, max_chunks=50):
 
 def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
                 sample_every=3600.0, output=None, progress: bool = False,
-                method: str = "diffrax", **kwargs):
-    """Integrate a thermal scene; returns a ``dshaft.simulate.Result``.
+                method: str = "diffrax", dtype=None, **kwargs):
+    """Integrate a thermal scene; returns a ``dshaft.Result``.
 
     duration (s) or n_steps; dt (s), None = 0.95 x the monotonicity limit, shortened
     so that an integer number of steps fills ``sample_every`` (s, the recording
@@ -228,12 +218,10 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     mirrored into the modelled quarter). ``output``: HDF5 path,
     written at the end or on Ctrl-C. method: "diffrax" (default) or "scan".
     """
-    from dshaft.simulate import HostLoop, working_dtype
-
     if kwargs:
         checks.unknown_keys("dshaft.run arguments (thermal)", kwargs, [
             "duration", "n_steps", "dt", "probes", "sample_every", "output",
-            "progress", "method"])
+            "progress", "method", "dtype"])
     checks.choice("method", method, ("diffrax", "scan"))
     checks.positive("sample_every", sample_every, "s")
     config = scene.config
@@ -247,7 +235,7 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
         duration = int(n_steps) * dt_used
     checks.positive("duration", duration, "s")
     n_samples = max(1, math.ceil(float(duration) / (dt_used * n_sub) - 1e-9))
-    dtype = working_dtype()
+    dtype = working_dtype(dtype)
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.params)
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.state)
     geom = network.device_geometry(config, dtype)
@@ -272,8 +260,6 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
 
 
 def _result(scene, params, records, state, probe_idx, dt, h_crit, n_sub, interrupted):
-    from dshaft.simulate import Result
-
     config = scene.config
     obs = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *records)
     grid = config.grid

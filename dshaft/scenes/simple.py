@@ -1,31 +1,26 @@
-"""Scene builders: each returns a ``Scene`` ready for ``dshaft.run`` / ``dshaft.relax``.
+"""The simple mechanics scenes: ``ball_stack``, ``ball_chain``, ``fcc_block``,
+``binary_collision``; loads are added with ``with_load``.
 
-Mechanics builders (this module): ``ball_stack``, ``ball_chain``, ``fcc_block``,
-``binary_collision``; loads are added with ``with_load``. Thermal builders
-(``drilled_shaft``, ``thermal_slab``, ``thermal_cylinder``) live in
-``dshaft.thermal.scenes`` and are re-exported here.
-
-Particle 0 is the bottom in the simple scenes; z is up.
+Each returns a ``Scene`` ready for ``dshaft.run`` / ``dshaft.relax``, its params
+filled from the parameter schema (``dshaft.mechanics.terms``). Particle 0 is the
+bottom; z is up.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+import dataclasses
+
 from dshaft import checks, lattice
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
-from dshaft.scene import Load, MechConfig, MechState, Scene
+from dshaft.mechanics.config import Load, MechConfig, MechState
+from dshaft.mechanics.terms import scene_params
+from dshaft.scene import Scene
 
-__all__ = [
-    "ball_stack",
-    "ball_chain",
-    "fcc_block",
-    "binary_collision",
-    "with_load",
-]
 # The functions that build a scene from keyword arguments (what a TOML file names).
-BUILDERS = ["ball_stack", "ball_chain", "fcc_block", "binary_collision"]
+BUILDERS = ("ball_stack", "ball_chain", "fcc_block", "binary_collision")
 
 
 def _zeta(e: float) -> float:
@@ -50,20 +45,9 @@ def _initial_state(n: int, n_bonds: int, velocity=None, shear=False, rotations=F
     )
 
 
-def _params(mass, kn, ks=0.0, damping=0.0, friction=0.0, eps_max=np.inf, gravity=0.0,
-            youngs=0.0, poisson=0.0):
-    return {
-        "mass": np.asarray(mass, float),
-        "kn": np.asarray(kn, float),
-        "ks": np.asarray(ks, float),
-        "damping": np.asarray(damping, float),
-        "friction": np.asarray(friction, float),
-        "eps_max": np.asarray(eps_max, float),
-        "gravity": np.asarray(gravity, float),
-        "youngs": np.asarray(youngs, float),
-        "poisson": np.asarray(poisson, float),
-        "loads": [],
-    }
+def _params(mass, kn, **values):
+    """The schema's parameters with this builder's values."""
+    return scene_params(mass=mass, kn=kn, **values)
 
 
 def _args(**kwargs):
@@ -313,8 +297,6 @@ def with_load(scene: Scene, kind: str, nodes, direction=(0.0, 0.0, -1.0),
     duration)``, N per node) or "velocity" (prescribed velocity, m/s). ``nodes``:
     indices, or "top"/"bottom" (the top/bottom layer).
     """
-    import dataclasses
-
     checks.choice("kind", kind, ["constant", "half_sine", "velocity"])
     config = scene.config
     if isinstance(nodes, str):
@@ -336,21 +318,8 @@ def with_load(scene: Scene, kind: str, nodes, direction=(0.0, 0.0, -1.0),
         checks.positive("duration", duration, "s")
     load = Load(kind=kind, nodes=nodes, direction=direction / norm)
     config = dataclasses.replace(config, loads=config.loads + (load,))
-    object.__setattr__(config, "_key", None)
     params = dict(scene.params)
     params["loads"] = list(params["loads"]) + [
         {"amplitude": np.float64(amplitude), "duration": np.float64(duration)}
     ]
     return Scene(config, params, scene.state)
-
-
-def _thermal_builders():
-    from dshaft.thermal import scenes as thermal_scenes
-
-    for name in thermal_scenes.__all__:
-        globals()[name] = getattr(thermal_scenes, name)
-        __all__.append(name)
-        BUILDERS.append(name)
-
-
-_thermal_builders()

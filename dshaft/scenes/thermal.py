@@ -16,6 +16,7 @@ from dshaft import checks
 from dshaft.errors import InputError
 from dshaft.lattice import SQRT2
 from dshaft.scene import Scene
+from dshaft.thermal.air import air_series
 from dshaft.thermal.geometry import build_grid
 from dshaft.thermal.hydration import Mix, Soil
 from dshaft.thermal.network import ThermalConfig, initial_state
@@ -25,31 +26,6 @@ __all__ = ["drilled_shaft", "thermal_cylinder", "thermal_slab"]
 
 def _args(**kwargs):
     return tuple((k, repr(v)) for k, v in kwargs.items())
-
-
-def _air(air_temperature):
-    """(times array, param value) for a constant or tabulated air temperature."""
-    if isinstance(air_temperature, dict):
-        checks.unknown_keys("air_temperature", air_temperature, ["times", "values"])
-        air_temperature = (air_temperature["times"], air_temperature["values"])
-    if isinstance(air_temperature, (tuple, list)):
-        times, values = (np.asarray(a, float) for a in air_temperature)
-        if times.ndim != 1 or times.shape != values.shape or times.size < 2:
-            raise InputError("air_temperature as a series needs (times, values) of "
-                             "equal length >= 2")
-        if np.any(np.diff(times) <= 0):
-            raise InputError("air_temperature times must increase strictly")
-        return times, values
-    return np.zeros(0), float(air_temperature)
-
-
-def daily_cycle(mean: float, amplitude: float, days: float, peak_hour: float = 15.0,
-                every: float = 3600.0):
-    """An air temperature series ``mean + amplitude cos(2 pi (t - peak)/1 day)``,
-    as {"times", "values"} for ``air_temperature`` (s, degC)."""
-    times = np.arange(0.0, days * 86400.0 + every, every)
-    values = mean + amplitude * np.cos(2 * np.pi * (times - peak_hour * 3600.0) / 86400)
-    return {"times": times, "values": values}
 
 
 def _params(k_u, rho_c, heat_rate, h_conv, air, mix: Mix | None = None,
@@ -204,7 +180,7 @@ def drilled_shaft(length: float = 10.0, diameter: float = 1.2, spacing: float = 
         checks.positive(name, value, "m" if name != "interface_width" else "")
     checks.non_negative("h_conv", h_conv, "W/(m^2 K)")
     checks.in_range("placement_temperature", placement_temperature, -10.0, 60.0)
-    air_times, air_values = _air(air_temperature)
+    air_times, air_values = air_series(air_temperature)
     r_shaft = diameter / 2.0
     u = spacing / SQRT2
     half = r_shaft + soil.extent

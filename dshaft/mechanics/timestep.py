@@ -12,73 +12,47 @@ against the 1D chain's exact ``h_crit = sqrt(m/k)`` in the tests.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+from dshaft._util import concrete
+from dshaft.contacts import LAWS, bonds
 from dshaft.errors import StabilityError
 
 
-def concrete(x):
-    """The numeric value of ``x``, looking through autodiff tracers; None under jit."""
-    while hasattr(x, "primal"):
-        x = x.primal
-    try:
-        return np.asarray(x, dtype=np.float64)
-    except Exception:  # a jit tracer has no value
-        return None
-
-
-def _pairs(config, params, velocity):
-    """(i, j, n, kn, ks, c_over_k) for every pair that can carry force."""
-    n_b = config.n_bonds
-    mass = np.broadcast_to(concrete(params["mass"]), (config.n_particles,))
-    rows = []
-    if n_b:
-        vec = config.bond_vector
-        unit = vec / np.linalg.norm(vec, axis=1, keepdims=True)
-        kn = np.broadcast_to(concrete(params["kn"]), (n_b,))
-        ks = np.broadcast_to(concrete(params["ks"]), (n_b,)) if config.shear else 0 * kn
-        rows.append((config.bond_i, config.bond_j, unit, kn, ks))
-    if config.contact != "none":
-        rows.append(_contact_pairs(config, params, mass, velocity))
-    i = np.concatenate([r[0] for r in rows])
-    j = np.concatenate([r[1] for r in rows])
-    n = np.concatenate([r[2] for r in rows])
-    kn = np.concatenate([r[3] for r in rows]).astype(float)
-    ks = np.concatenate([np.broadcast_to(r[4], r[3].shape) for r in rows]).astype(float)
-    return i, j, n, kn, ks, mass
-
-
-def _contact_pairs(config, params, mass, velocity):
+def _contact_candidates(config):
+    """(i, j, unit vector) of every unbonded pair within reach at the start."""
     ref = config.reference
     radius = config.radius
     diff = ref[None, :, :] - ref[:, None, :]
     dist = np.linalg.norm(diff, axis=-1)
     reach = radius[:, None] + radius[None, :]
     i, j = np.nonzero(np.triu(dist < 1.5 * reach, 1))
-    unit = diff[i, j] / dist[i, j, None]
-    if config.contact == "linear":
-        kn = np.full(len(i), float(concrete(params["kn"])))
-        ks = np.full(len(i), float(concrete(params["ks"]))) if config.shear else 0 * kn
-        return i, j, unit, kn, ks
-    from dshaft.contacts.hertz import effective_moduli
+    return i, j, diff[i, j] / dist[i, j, None]
 
-    youngs, poisson = float(concrete(params["youngs"])), float(concrete(params["poisson"]))
-    e_star, compliance = effective_moduli(youngs, poisson)
-    r_star = radius[i] * radius[j] / (radius[i] + radius[j])
-    m_star = mass[i] * mass[j] / (mass[i] + mass[j])
-    # Largest overlap: all kinetic energy of the fastest approach into the spring,
-    # plus the static overlap under gravity of everything above (a generous bound).
-    vel = np.zeros((1, 3)) if velocity is None else np.asarray(concrete(velocity))
-    v_max = float(np.max(np.linalg.norm(vel, axis=1), initial=0.0)) * 2.0 + 1e-12
-    delta_kin = (15.0 * m_star * v_max**2 / (16.0 * e_star * np.sqrt(r_star))) ** 0.4
-    g = float(concrete(params.get("gravity", 0.0))) if config.gravity else 0.0
-    weight = mass.sum() * g
-    delta_grav = (3.0 * weight / (4.0 * e_star * np.sqrt(r_star))) ** (2.0 / 3.0)
-    delta = np.maximum(np.maximum(delta_kin, delta_grav), 1e-6 * r_star)
-    a = np.sqrt(r_star * delta)
-    kn = 2.0 * e_star * a
-    ks = 8.0 * a / compliance if config.shear else 0 * kn
-    return i, j, unit, kn, ks
+
+def _pairs(config, params, velocity):
+    """(i, j, n, kn, ks, mass) for every pair that can carry force: the bonds with
+    their stiffness, and the contact candidates with the stiffness their law says
+    they can reach (``ContactLaw.pair_stiffness``)."""
+    mass = np.broadcast_to(concrete(params["mass"]), (config.n_particles,))
+    rows = []
+    if config.n_bonds:
+        vec = config.bond_vector
+        unit = vec / np.linalg.norm(vec, axis=1, keepdims=True)
+        kn, ks = bonds.pair_stiffness(config, params)
+        rows.append((config.bond_i, config.bond_j, unit, kn, ks))
+    if config.contact != "none":
+        i, j, unit = _contact_candidates(config)
+        kn, ks = LAWS[config.contact].pair_stiffness(config, params, i, j, mass, velocity)
+        rows.append((i, j, unit, kn, ks))
+    i = np.concatenate([r[0] for r in rows])
+    j = np.concatenate([r[1] for r in rows])
+    n = np.concatenate([r[2] for r in rows])
+    kn = np.concatenate([r[3] for r in rows]).astype(float)
+    ks = np.concatenate([np.broadcast_to(r[4], r[3].shape) for r in rows]).astype(float)
+    return i, j, n, kn, ks, mass
 
 
 def omega_max(config, params, velocity=None, iterations: int = 80, seed: int = 0):
@@ -176,17 +150,21 @@ def modal_damping_ratio(config, params, omega, velocity=None) -> float:
     return float(np.max(c_over_k) * omega / 2.0)
 
 
-_CACHE: dict = {}
-
-
-def _key(config, params, velocity):
-    parts = [hash(config)]
-    for name in ("mass", "kn", "ks", "damping", "youngs", "poisson", "gravity"):
-        if name in params:
-            parts.append(np.asarray(concrete(params[name])).tobytes())
+def _key(config, params, velocity) -> tuple:
+    """Everything the critical step depends on besides the layout: the values of
+    the parameters that set stiffness, mass and damping (and, for Hertz, the
+    initial velocities), as (name, shape, float64 bytes)."""
+    names = ["mass", "gravity"] + [p.name for p in bonds.PARAMS]
+    if config.contact != "none":
+        names += [p.name for p in LAWS[config.contact].params]
+    values = {name: params[name] for name in dict.fromkeys(names) if name in params}
     if config.contact == "hertz" and velocity is not None:
-        parts.append(np.asarray(concrete(velocity)).tobytes())
-    return tuple(parts)
+        values["velocity"] = velocity
+    key = []
+    for name, value in values.items():
+        value = np.asarray(concrete(value), np.float64)
+        key.append((name, value.shape, value.tobytes()))
+    return tuple(key)
 
 
 def critical_time_step(config, params, velocity=None) -> float:
@@ -194,13 +172,15 @@ def critical_time_step(config, params, velocity=None) -> float:
 
     Cached per scene layout and parameter values (the estimate costs a few hundred
     sparse products)."""
-    key = _key(config, params, velocity)
-    if key in _CACHE:
-        return _CACHE[key]
-    if len(_CACHE) > 256:
-        _CACHE.clear()
-    _CACHE[key] = _critical_time_step(config, params, velocity)
-    return _CACHE[key]
+    return _cached_step(config, _key(config, params, velocity))
+
+
+@functools.lru_cache(maxsize=256)
+def _cached_step(config, key: tuple) -> float:
+    values = {name: np.frombuffer(raw, np.float64).reshape(shape)
+              for name, shape, raw in key}
+    velocity = values.pop("velocity", None)
+    return _critical_time_step(config, values, velocity)
 
 
 def _critical_time_step(config, params, velocity) -> float:

@@ -39,251 +39,19 @@ symmetric), instead of the autodiff transpose of every slice, pad and product.
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import itertools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from dshaft.lattice import NEIGHBOUR_VECTORS, SQRT2
-
-_ENABLED = True
-
-
-@contextlib.contextmanager
-def disabled():
-    """Within this block newly traced steps use the generic gather/scatter path.
-
-    For benchmarks and tests that compare the two paths; steps already compiled
-    keep the path they were traced with.
-    """
-    global _ENABLED
-    old, _ENABLED = _ENABLED, False
-    try:
-        yield
-    finally:
-        _ENABLED = old
-
-
-class Family(NamedTuple):
-    """One of the 24 bond families: basis i at cell c to basis j at cell c + delta."""
-
-    i: int
-    j: int
-    delta: tuple  # cell offset of the j end
-    ref: tuple  # rest separation x_j - x_i, m (three floats)
-
-
-class Layout(NamedTuple):
-    """Where each particle sits on the four sub-lattices (all numpy, static)."""
-
-    cells: tuple  # (nx, ny, nz) conventional cells
-    periodic: tuple  # three bools
-    families: tuple  # 24 Family
-    occupancy: np.ndarray  # (4, nx, ny, nz) 1.0 where a node sits
-    site_of_particle: np.ndarray  # (N,) int32 flat index into (4, nx, ny, nz)
-    particle_of_site: np.ndarray  # (4 nx ny nz,) int32, N for an empty site
-    spacing: float  # rest length d, m
-    # A full block in lexicographic site order: the (N, ...) particle array reshapes
-    # to (nx, 2, ny, 2, nz, ...) = (cell x, basis x, cell y, basis y, cell z), and
-    # the basis z offset follows from the parity. No gather, no mask.
-    compact: bool = False
+from dshaft.lattice import sublattice as sub
+from dshaft.lattice.sublattice import Family, Layout, from_sub, layout, scalar_to_sub, to_sub
 
 
 class StencilOutput(NamedTuple):
     force: jax.Array  # (N, 3) N, total bond force on each particle
     damping: jax.Array | None  # (N, 3) N, its dashpot part (None: no dashpots)
     energy: jax.Array | None  # () J stored (None when not asked for)
-
-
-def applicable(config) -> bool:
-    """Whether the config's bond forces take the stencil path (static)."""
-    return _ENABLED and fits(config)
-
-
-def fits(config) -> bool:
-    """Whether the config's bond forces can take the stencil path, enabled or not."""
-    if getattr(config, "kind", "mechanics") != "mechanics":
-        return False
-    if not config.n_bonds or config.shear or config.rotations or config.breakage:
-        return False
-    if config.orientation != "100":
-        return False
-    return layout(config) is not None
-
-
-def supports(config, params) -> bool:
-    """Whether the parameter shapes suit the stencil (static: shapes only)."""
-    n = config.n_particles
-    if jnp.ndim(params["kn"]) != 0 or jnp.ndim(params["damping"]) != 0:
-        return False
-    return jnp.shape(params["mass"]) in ((), (n,))
-
-
-# The (x, y) half-cell offsets of the four bases; z follows from the parity. The
-# order is arbitrary but fixed (it decides which end of a family is "i", which
-# XLA's fusion is sensitive to: this one measured fastest).
-_BASIS_XY = ((0, 0), (1, 1), (1, 0), (0, 1))
-
-
-def _basis(parity: int):
-    """The four half-cell offsets of one cubic cell whose coordinate sum has the
-    lattice's parity."""
-    return tuple((bx, by, (parity - bx - by) % 2) for bx, by in _BASIS_XY)
-
-
-def _families(basis, unit: float) -> tuple:
-    vectors = {tuple(int(a) for a in v) for v in NEIGHBOUR_VECTORS}
-    out = []
-    for i, j in itertools.combinations(range(4), 2):
-        for delta in itertools.product((-1, 0, 1), repeat=3):
-            v = tuple(2 * delta[k] + basis[j][k] - basis[i][k] for k in range(3))
-            if v in vectors:
-                out.append(Family(i, j, delta, tuple(float(x * unit) for x in v)))
-    assert len(out) == 24  # 6 pairs x 4: every node has 12 neighbours
-    return tuple(out)
-
-
-@functools.lru_cache(maxsize=32)
-def layout(config) -> Layout | None:
-    """The sub-lattice layout of a config, or None when its bonds are not a full
-    nearest-neighbour FCC table (host-side check, once per config)."""
-    vec = np.asarray(config.bond_vector, float)
-    length = np.linalg.norm(vec, axis=1)
-    d = float(length[0])
-    if not np.allclose(length, d, rtol=1e-9, atol=0.0):
-        return None
-    unit = d / SQRT2
-    ref = np.asarray(config.reference, float)
-    q_float = ref / unit
-    q = np.rint(q_float).astype(np.int64)
-    v_int = np.rint(vec / unit).astype(np.int64)
-    if np.abs(q_float - q).max() > 1e-6 or np.abs(vec / unit - v_int).max() > 1e-6:
-        return None
-    if np.any(q.sum(1) % 2) and np.any(q.sum(1) % 2 == 0):
-        return None
-    q -= q.min(0)
-    shape = tuple(int(s) for s in q.max(0) + 1)  # extent in half-cell sites
-    # Which axes wrap: bonds whose end is not at i + v, and by how much.
-    i, j = np.asarray(config.bond_i), np.asarray(config.bond_j)
-    gap = q[i] + v_int - q[j]
-    periodic = []
-    for k in range(3):
-        wrap = np.abs(gap[:, k])
-        wrap = wrap[wrap > 0]
-        if wrap.size and not np.all(wrap == shape[k]):
-            return None
-        periodic.append(bool(wrap.size))
-        if wrap.size and (shape[k] < 4 or shape[k] % 2):
-            return None
-    shape_arr = np.array(shape)
-    flat = np.ravel_multi_index(q.T, shape)
-    if np.unique(flat).size != flat.size:
-        return None
-    occupied = np.zeros(shape, bool)
-    occupied.flat[flat] = True
-    # The full nearest-neighbour table of the occupied sites must equal the bonds
-    # (as sorted arrays of pair keys: sets of tuples are too slow at 4M nodes).
-    n_sites = int(np.prod(shape))
-
-    def keys(a, b):
-        return np.minimum(a, b).astype(np.int64) * n_sites + np.maximum(a, b)
-
-    expected = []
-    for v in NEIGHBOUR_VECTORS[:6]:
-        other = q + v
-        ok = np.ones(len(q), bool)
-        for k in range(3):
-            if periodic[k]:
-                other[:, k] %= shape_arr[k]
-            else:
-                ok &= (other[:, k] >= 0) & (other[:, k] < shape_arr[k])
-        site = np.ravel_multi_index(np.where(ok[:, None], other, 0).T, shape)
-        ok &= occupied.flat[site]
-        expected.append(keys(flat[ok], site[ok]))
-    expected = np.unique(np.concatenate(expected))
-    actual = np.sort(keys(flat[i], flat[j]))
-    if actual.size != expected.size or not np.array_equal(actual, expected):
-        return None
-    # Cells and basis: q = 2 c + b.
-    parity = int(q[0].sum() % 2)
-    basis = _basis(parity)
-    cells = tuple(int(c) for c in q.max(0) // 2 + 1)
-    b_of_xy = np.zeros((2, 2), np.int64)
-    for b, (bx, by) in enumerate(_BASIS_XY):
-        b_of_xy[bx, by] = b
-    b_index = b_of_xy[q[:, 0] % 2, q[:, 1] % 2]
-    cell = q // 2
-    site = (b_index * int(np.prod(cells))
-            + np.ravel_multi_index(cell.T, cells)).astype(np.int64)
-    n_total = 4 * int(np.prod(cells))
-    occupancy = np.zeros(n_total)
-    occupancy[site] = 1.0
-    # int32 indices work the same with and without jax_enable_x64.
-    particle_of_site = np.full(n_total, len(q), np.int32)
-    particle_of_site[site] = np.arange(len(q))
-    lexicographic = np.all(np.diff(flat) > 0)
-    compact = bool(n_total == len(q) and lexicographic)
-    return Layout(cells, tuple(periodic), _families(basis, unit),
-                  occupancy.reshape((4,) + cells), site.astype(np.int32),
-                  particle_of_site, d, compact)
-
-
-# --- moving between particle arrays and sub-lattice arrays --------------------------
-
-
-def scalar_to_sub(lay: Layout, values):
-    """(N, ...) particle values -> [basis] (nx, ny, nz, ...) arrays (zeros on empty
-    sites)."""
-    nx, ny, nz = lay.cells
-    rest = values.shape[1:]
-    if lay.compact:
-        r = values.reshape((nx, 2, ny, 2, nz) + rest)
-        return [r[:, bx, :, by] for bx, by in _BASIS_XY]
-    pad = jnp.zeros((1,) + rest, values.dtype)
-    grid = jnp.concatenate([values, pad])[lay.particle_of_site]
-    grid = grid.reshape((4,) + lay.cells + rest)
-    return [grid[b] for b in range(4)]
-
-
-def to_sub(lay: Layout, values):
-    """(N, 3) particle values -> [basis][component] (nx, ny, nz) arrays (zeros on
-    empty sites)."""
-    return [[x[..., c] for c in range(3)] for x in scalar_to_sub(lay, values)]
-
-
-def from_sub(lay: Layout, arrays):
-    """[basis][component] (nx, ny, nz) arrays -> (N, 3) particle values."""
-    per_basis = [jnp.stack(arrays[b], axis=-1) for b in range(4)]  # (nx, ny, nz, 3)
-    if lay.compact:
-        at = {xy: per_basis[b] for b, xy in enumerate(_BASIS_XY)}
-        rows = [jnp.stack([at[bx, 0], at[bx, 1]], axis=2)
-                for bx in (0, 1)]  # (nx, ny, 2, nz, 3)
-        return jnp.stack(rows, axis=1).reshape(-1, 3)  # (nx, 2, ny, 2, nz, 3)
-    flat = jnp.stack(per_basis).reshape(-1, 3)
-    return flat[lay.site_of_particle]
-
-
-def _pad(x, periodic):
-    """``x`` (nx, ny, nz) padded by one cell on every side: zeros beyond a free
-    edge, the opposite face on a periodic axis. Padding once per array (and reading
-    shifted windows of it) lets XLA fuse the reads into one pass per output."""
-    for k in range(3):
-        if periodic[k]:
-            width = [(0, 0)] * 3
-            width[k] = (1, 1)
-            x = jnp.pad(x, width, mode="wrap")
-    width = [(0, 0) if periodic[k] else (1, 1) for k in range(3)]
-    return jnp.pad(x, width) if any(w != (0, 0) for w in width) else x
-
-
-def _read(padded, delta):
-    """The window of a ``_pad``-ed array holding the values at cell ``c + delta``."""
-    return padded[tuple(slice(1 + dk, padded.shape[k] - 1 + dk)
-                        for k, dk in enumerate(delta))]
 
 
 class _Field(NamedTuple):
@@ -294,7 +62,7 @@ class _Field(NamedTuple):
 
 
 def _field(lay: Layout, arrays) -> _Field:
-    return _Field(arrays, [[_pad(x, lay.periodic) for x in row] for row in arrays])
+    return _Field(arrays, [[sub.pad(x, lay.periodic) for x in row] for row in arrays])
 
 
 def _box(lay: Layout, fam: Family) -> tuple:
@@ -332,7 +100,7 @@ def _bonded(lay: Layout, fam: Family, occ, box):
     bond in the box exists). ``occ`` is the occupancy ``_Field``."""
     if occ is None:
         return None
-    return occ.here[fam.i][0][box] * _read(occ.padded[fam.j][0], fam.delta)[box]
+    return occ.here[fam.i][0][box] * sub.read(occ.padded[fam.j][0], fam.delta)[box]
 
 
 def _occupancy(lay: Layout, dtype):
@@ -350,7 +118,7 @@ def _geometry(lay: Layout, u: _Field, fam: Family, box):
     """sep (3 arrays), dist and stretch 2 e.du + du.du of family ``fam`` over its
     box. (No guard against dist = 0: a bond collapsed to a point is a blown-up run,
     which the run's NaN guard names; the guard cost 15 % of the step.)"""
-    du = [_read(u.padded[fam.j][c], fam.delta)[box] - u.here[fam.i][c][box]
+    du = [sub.read(u.padded[fam.j][c], fam.delta)[box] - u.here[fam.i][c][box]
           for c in range(3)]
     sep = [du[c] + fam.ref[c] for c in range(3)]
     dist = jnp.sqrt(sep[0] * sep[0] + sep[1] * sep[1] + sep[2] * sep[2])
@@ -366,22 +134,18 @@ def _apply(lay: Layout, u, fam: Family, padded_scale, out, rest: bool = True):
     the separations are re-read from the field at each end (cheap slices), so that
     each end's sum stays one elementwise pass."""
     back = tuple(-a for a in fam.delta)
-    scale_i = _read(padded_scale, (0, 0, 0))
-    scale_j = _read(padded_scale, back)
+    scale_i = sub.read(padded_scale, (0, 0, 0))
+    scale_j = sub.read(padded_scale, back)
     for c in range(3):
         e = fam.ref[c] if rest else 0.0
-        sep_i = _read(u.padded[fam.j][c], fam.delta) - u.here[fam.i][c] + e
+        sep_i = sub.read(u.padded[fam.j][c], fam.delta) - u.here[fam.i][c] + e
         out[fam.i][c] = out[fam.i][c] + scale_i * sep_i
-        sep_j = u.here[fam.j][c] - _read(u.padded[fam.i][c], back) + e
+        sep_j = u.here[fam.j][c] - sub.read(u.padded[fam.i][c], back) + e
         out[fam.j][c] = out[fam.j][c] - scale_j * sep_j
 
 
 def _zeros(lay: Layout, dtype):
     return [[jnp.zeros(lay.cells, dtype) for _ in range(3)] for _ in range(4)]
-
-
-def _tuples(rows):
-    return tuple(tuple(x) for x in rows)
 
 
 def _spring_scale(lay: Layout, u: _Field, fam: Family, occ):
@@ -425,7 +189,7 @@ def _spring_forces(lay: Layout, kn, u):
         for fam in lay.families:
             _, _, iso = _spring_scale(lay, u, fam, occ)
             _apply(lay, u, fam, _unbox(lay, fam, kn * iso), out)  # kn (1 - d/r) sep
-        return _tuples(out)
+        return sub.tuples(out)
 
     # Every array goes in as an argument: a custom_vjp must not close over tracers.
     @jax.custom_vjp
@@ -448,7 +212,7 @@ def _spring_forces(lay: Layout, kn, u):
         for fam in lay.families:
             box = _box(lay, fam)
             sep, dist, iso = _spring_scale(lay, u, fam, occ)
-            dg = [_read(g.padded[fam.j][c], fam.delta)[box] - g.here[fam.i][c][box]
+            dg = [sub.read(g.padded[fam.j][c], fam.delta)[box] - g.here[fam.i][c][box]
                   for c in range(3)]
             sep_dg = sep[0] * dg[0] + sep[1] * dg[1] + sep[2] * dg[2]
             aniso = _masked(lay.spacing * sep_dg, _bonded(lay, fam, occ, box)) / (
@@ -457,10 +221,10 @@ def _spring_forces(lay: Layout, kn, u):
             # kn K dg = kn iso dg + kn aniso sep at each end (sep, dg both flip sign).
             _apply(lay, g, fam, _unbox(lay, fam, kn * iso), u_bar, rest=False)
             _apply(lay, u, fam, _unbox(lay, fam, kn * aniso), u_bar)
-        return kn_bar, _tuples(u_bar)
+        return kn_bar, sub.tuples(u_bar)
 
     springs.defvjp(fwd, bwd)
-    return springs(kn, _tuples(u))
+    return springs(kn, sub.tuples(u))
 
 
 def sub_forces(lay: Layout, params, u, w, m):
@@ -487,17 +251,17 @@ def sub_forces(lay: Layout, params, u, w, m):
         bonded = _bonded(lay, fam, occ, box)
         # The normal force k eps + C v_approach of the bond (5.26, 5.28), per unit
         # of sep on the i end; v_approach = -rel / dist.
-        rel = sum((_read(w.padded[fam.j][c], fam.delta)[box] - w.here[fam.i][c][box])
+        rel = sum((sub.read(w.padded[fam.j][c], fam.delta)[box] - w.here[fam.i][c][box])
                   * sep[c] for c in range(3))
         if m is not None:
             m_i = m.here[fam.i][0][box]
-            m_j = _read(m.padded[fam.j][0], fam.delta)[box]
+            m_j = sub.read(m.padded[fam.j][0], fam.delta)[box]
             total = m_i + m_j if bonded is None else jnp.where(bonded > 0, m_i + m_j, 1.0)
             c_damp = 2.0 * zeta * jnp.sqrt(m_i * m_j / total * kn)
         d_scale = _masked(c_damp * rel, bonded) / (dist * dist)
         _apply(lay, u, fam, _unbox(lay, fam, kn * iso + d_scale), force)
         _apply(lay, u, fam, _unbox(lay, fam, d_scale), damp)
-    return _tuples(force), _tuples(damp)
+    return sub.tuples(force), sub.tuples(damp)
 
 
 def bond_forces(config, params, disp, vel, mass, energy: bool = True) -> StencilOutput:

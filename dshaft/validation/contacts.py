@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dshaft.validate import make_case
+from dshaft.validation.case import make_case
 
 # Steps per contact duration: the full and the fast variant.
 STEPS_PER_CONTACT = {False: 2000, True: 400}

@@ -32,11 +32,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import checks, integrate, timestep
+from dshaft import checks
+from dshaft._util import working_dtype
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
-from dshaft.scene import Scene, position
-from dshaft.simulate import prepare, working_dtype
+from dshaft.mechanics import loads as ld
+from dshaft.mechanics import timestep
+from dshaft.mechanics.config import MechConfig, position
+from dshaft.mechanics.driver import prepare
+from dshaft.mechanics.simulator import make_simulator
+from dshaft.scene import Scene
 
 METHODS = ("viscous", "adaptive", "local")
 
@@ -65,7 +70,7 @@ class Relaxed:
 
 def _applied(config, params, loads):
     """Gravity plus the given load forces on every node, (N, 3)."""
-    mass = integrate.masses(config, params)
+    mass = ld.masses(config, params)
     force = loads
     if config.gravity:
         force = force.at[:, 2].add(-mass * params["gravity"])
@@ -73,15 +78,15 @@ def _applied(config, params, loads):
 
 
 @functools.lru_cache(maxsize=32)
-def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple):
-    free = ~np.asarray(integrate.driven_mask(config))
+def _solver(sim, config, method: str, max_iterations: int, gamma: float, track: tuple):
+    free = ~np.asarray(ld.driven_mask(config))
 
     def solve(params, state, dt, tol):
         dtype = state.displacement.dtype
-        mass = integrate.masses(config, params)[:, None]
+        mass = ld.masses(config, params)[:, None]
         fmask = jnp.asarray(free)[:, None]
         # Loads are held at their t = 0 value for the whole relaxation.
-        loads = integrate.load_forces(config, params, jnp.zeros((), dtype), dtype)
+        loads = ld.load_forces(config, params, jnp.zeros((), dtype), dtype)
         applied = jnp.where(fmask, _applied(config, params, loads), 0.0)
         ref = jnp.linalg.norm(applied)
         r0 = jnp.where(fmask, state.force, 0.0)
@@ -112,9 +117,7 @@ def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple
                 v_new = v + dt * r / mass
             v_new = jnp.where(fmask, v_new, 0.0)
             disp = s.displacement + dt * v_new
-            f = integrate.compute_forces(
-                config, params, disp, v_new, s.angular_velocity, s, dt
-            )
+            f = sim.forces(params, s, disp, v_new, s.angular_velocity, dt)
             s = s._replace(
                 displacement=disp,
                 velocity=v_new,
@@ -145,20 +148,22 @@ def _solver(config, method: str, max_iterations: int, gamma: float, track: tuple
 
 def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
           max_iterations: int = 200_000, dt=None, restitution=None,
-          gamma: float = 0.8, safety: float = 0.9, track=None) -> Relaxed:
+          gamma: float = 0.8, safety: float = 0.9, track=None, dtype=None,
+          kernel: str = "auto") -> Relaxed:
     """Relax ``scene`` to static equilibrium; see the module docstring for methods.
 
     ``tol``: target out-of-balance force ratio. ``dt``: pseudo time step (default
     ``safety`` x the critical step). ``restitution`` (viscous only) overrides the
     contact damping. ``gamma``: local damping factor (0 < gamma < 1). ``track``:
     node indices whose positions are recorded every iteration (for plots).
-    Rotations are held fixed during relaxation.
+    Rotations are held fixed during relaxation. ``dtype`` and ``kernel`` as for
+    ``dshaft.run``.
     """
     checks.choice("method", method, METHODS)
     checks.positive("tol", tol)
     if int(max_iterations) != max_iterations or max_iterations < 1:
         raise InputError(f"max_iterations={max_iterations!r} must be a positive integer")
-    if getattr(scene.config, "kind", "mechanics") != "mechanics":
+    if not isinstance(scene.config, MechConfig):
         raise InputError("dshaft.relax works on mechanics scenes only")
     if restitution is not None:
         if method != "viscous":
@@ -173,11 +178,12 @@ def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
         # that the effective stiffness (1 + gamma) K stays inside the limit.
         safety = safety / np.sqrt(1.0 + gamma)
     dt_used, _ = timestep.choose_time_step(scene.config, scene.params, dt, safety)
-    dtype = working_dtype()
-    params, state = prepare(scene, dtype)
+    dtype = working_dtype(dtype)
+    sim = make_simulator(scene.config, scene.params, kernel)
+    params, state = prepare(scene, dtype, sim)
     n = scene.config.n_particles
     track = tuple(int(i) % n for i in np.atleast_1d(track)) if track is not None else ()
-    solve = _solver(scene.config, method, int(max_iterations), float(gamma), track)
+    solve = _solver(sim, scene.config, method, int(max_iterations), float(gamma), track)
     k, final, hist, res, tr = solve(params, state, jnp.asarray(dt_used, dtype),
                                 jnp.asarray(tol, dtype))
     k = int(k)

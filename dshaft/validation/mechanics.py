@@ -11,7 +11,7 @@ import jax
 import numpy as np
 
 import dshaft
-from dshaft.validate import make_case
+from dshaft.validation.case import make_case
 
 STACK = dict(n_balls=9, diameter=1.0, mass=1.5708, kn=4000.0, gravity=9.81)
 
@@ -188,7 +188,7 @@ chain_cases.case_names = ("chain_wave_error", "chain_wave_order", "chain_energy_
 
 def stress_cases(fast: bool, plots) -> list[dict]:
     """Love-Weber stress of a uniformly strained central-spring FCC block: C11."""
-    from dshaft.stress import average_stress
+    from dshaft.mechanics.stress import average_stress
 
     d, kn, eps = 0.1, 1e6, 1e-7
     scene = dshaft.scenes.fcc_block(cells=(3, 3, 3), spacing=d, kn=kn, fixed="none")
@@ -203,7 +203,4 @@ def stress_cases(fast: bool, plots) -> list[dict]:
 stress_cases.case_names = ("love_weber_c11",)
 
 
-from dshaft.contacts import validation as _contact_validation  # noqa: E402
-
-PRODUCERS = [stack_cases, block_cases, chain_cases, stress_cases,
-             *_contact_validation.PRODUCERS]
+PRODUCERS = [stack_cases, block_cases, chain_cases, stress_cases]

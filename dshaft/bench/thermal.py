@@ -95,7 +95,7 @@ def thermal_benchmarks(quick: bool) -> list[dict]:
 
 def thermal_accuracy(quick: bool) -> dict:
     """Slab T(L/2) at 24 h: relative error against the Fourier series per dt."""
-    from dshaft.thermal.validation import slab_reference
+    from dshaft.validation.thermal import slab_reference
 
     scene = dshaft.scenes.thermal_slab(spacing=0.04 if quick else 0.02)
     h_crit = network.critical_dt(scene.config, scene.params)
@@ -112,7 +112,7 @@ def thermal_accuracy(quick: bool) -> dict:
 
 def coupled_step_benchmark(quick: bool) -> dict:
     """Milliseconds per thermal step of a periodic block of 4 x 10^3 nodes."""
-    from dshaft.thermal.scenes import periodic_block
+    from dshaft.scenes.thermal import periodic_block
 
     cells = 5 if quick else 10
     scene = periodic_block(cells, 0.05, 2.0, 2.4e6, temperature_fn=lambda p: p[..., 0])
@@ -126,7 +126,7 @@ def coupled_step_benchmark(quick: bool) -> dict:
 def mesh_convergence(quick: bool = False) -> dict:
     """Spacing halved twice: slab T(L/2) at 24 h against the Fourier series, and the
     default shaft's 7-day peak temperature and max centre-to-surface difference."""
-    from dshaft.thermal.validation import slab_reference
+    from dshaft.validation.thermal import slab_reference
 
     ref = slab_reference(1.0, DAY)
     slab = []

@@ -9,51 +9,15 @@ and, when installed, ``calibration.validation``; each exports ``PRODUCERS``.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from pathlib import Path
 
-FIELDS = ("name", "value", "reference", "unit", "rel_error", "tolerance", "passed")
-
-
-def make_case(name: str, value: float, reference: float, unit: str, tolerance: float,
-              rel_error: float | None = None, passed: bool | None = None,
-              note: str = "") -> dict:
-    """One validation case. ``rel_error`` defaults to |value - ref| / |ref|;
-    ``passed`` defaults to rel_error <= tolerance (a ratio case passes its own test)."""
-    value = float(value)
-    reference = float(reference)
-    if rel_error is None:
-        rel_error = abs(value - reference) / abs(reference) if reference else abs(value)
-    rel_error = float(rel_error)
-    if passed is None:
-        passed = math.isfinite(rel_error) and rel_error <= tolerance
-    return {
-        "name": name,
-        "value": value,
-        "reference": reference,
-        "unit": unit,
-        "rel_error": rel_error,
-        "tolerance": float(tolerance),
-        "passed": bool(passed),
-        "note": note,
-    }
-
+from dshaft.validation import registry
+from dshaft.validation.case import FIELDS
 
 def producers():
-    from dshaft import validation_cases
-
-    from dshaft.thermal import validation as thermal_validation
-
-    found = list(validation_cases.PRODUCERS) + list(thermal_validation.PRODUCERS)
-    try:
-        from calibration import validation as calibration_validation
-    except ImportError:
-        calibration_validation = None
-    if calibration_validation is not None:
-        found += list(calibration_validation.PRODUCERS)
-    return found
+    return registry.producers()
 
 
 def run_cases(fast: bool = False, plots=None, only=None) -> list[dict]:

@@ -25,8 +25,8 @@ import numpy as np
 
 import dshaft
 from dshaft.thermal import hydration
-from dshaft.thermal.scenes import adiabatic_block, periodic_block
-from dshaft.validate import make_case
+from dshaft.scenes.thermal import adiabatic_block, periodic_block
+from dshaft.validation.case import make_case
 
 HOUR = 3600.0
 ADIABATIC_MIX = dict(binder=400.0, H_u=460e3, alpha_u=0.75, tau=15 * HOUR, beta=0.75,

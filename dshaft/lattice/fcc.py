@@ -23,13 +23,13 @@ SQRT2 = np.sqrt(2.0)
 
 # The 12 nearest-neighbour vectors of FCC in half-cell integer units; the first six
 # are one of each +/- pair, which is enough to list every bond once.
-_HALF = np.array(
+HALF_VECTORS = np.array(
     [[1, 1, 0], [1, -1, 0], [1, 0, 1], [1, 0, -1], [0, 1, 1], [0, 1, -1]],
     dtype=np.int64,
 )
-NEIGHBOUR_VECTORS = np.concatenate([_HALF, -_HALF])
+NEIGHBOUR_VECTORS = np.concatenate([HALF_VECTORS, -HALF_VECTORS])
 
-_ROTATIONS = {
+ROTATIONS = {
     "100": np.eye(3),
     "111": np.array(
         [
@@ -122,7 +122,7 @@ class Lattice:
 
 
 def _check_orientation(orientation: str) -> None:
-    if orientation not in _ROTATIONS:
+    if orientation not in ROTATIONS:
         raise InputError(
             f"orientation={orientation!r} is not supported; use '100', '110' or '111'"
         )
@@ -152,7 +152,7 @@ def fcc_box(
             f"cells[2]={cells[2]}: a [111] stack is periodic along z only for a "
             "multiple of 3 layers"
         )
-    rot = _ROTATIONS[orientation]
+    rot = ROTATIONS[orientation]
     unit = spacing / SQRT2
     cell_len = np.linalg.norm(_CELL_VECTORS[orientation], axis=1) * unit
     cell_len[2] /= _CELL_LAYERS[orientation]
@@ -201,7 +201,7 @@ def _bonds(points, rot, unit, box, periodic):
     order = np.argsort(keys)
     sorted_keys = keys[order]
     bond_i, bond_j, bond_vec = [], [], []
-    for v in _HALF:
+    for v in HALF_VECTORS:
         q = points + v
         qpos = (q * unit) @ rot.T
         for k in range(3):

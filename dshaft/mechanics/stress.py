@@ -12,7 +12,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import integrate
+from dshaft.mechanics import loads as ld
 from dshaft.contacts.bonds import bond_forces
 from dshaft.errors import InputError
 
@@ -43,7 +43,7 @@ def average_stress(scene, state=None, region=None, volume=None):
     out = bond_forces(
         config, params, disp, vel, omega, jnp.asarray(state.bond_intact),
         None if state.bond_shear is None else jnp.asarray(state.bond_shear),
-        integrate.masses(config, params), 0.0,
+        ld.masses(config, params), 0.0,
     )
     branch = jnp.asarray(config.bond_vector, disp.dtype) + disp[config.bond_j] - disp[config.bond_i]
     inside = jnp.asarray(region[config.bond_i] & region[config.bond_j])

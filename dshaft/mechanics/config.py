@@ -1,0 +1,143 @@
+"""Static and evolving data of a mechanics scene: ``MechConfig``, ``MechState``, ``Load``.
+
+``MechConfig`` is everything that fixes shapes or control flow (the lattice, which
+physics is on, the contact law, which nodes are fixed); it is frozen and hashed by
+content (``dshaft.scene.StaticArrays``), so ``jit`` treats it as static.
+``MechState`` is what evolves. The differentiable numbers are the scene's
+``params``, declared in ``dshaft.mechanics.terms``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dshaft.scene import StaticArrays
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Load(StaticArrays):
+    """An applied load on a set of nodes (static part; amplitudes live in params).
+
+    kind: "constant" (force, N per node), "half_sine" (force pulse
+      ``A sin(pi t / T)`` for ``0 <= t <= T``, N per node) or "velocity" (prescribed
+      velocity, m/s, the nodes move kinematically).
+    nodes: node indices. direction: unit vector (3,).
+    The amplitude ``A`` and duration ``T`` are ``params["loads"][k]``.
+    """
+
+    kind: str
+    nodes: np.ndarray
+    direction: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "nodes", np.asarray(self.nodes, np.int32))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class MechConfig(StaticArrays):
+    """Static description of a mechanics scene.
+
+    Attributes:
+      builder: the scene builder's name; ``builder_args`` its keyword arguments
+        (kept for provenance in saved files).
+      reference: (N, 3) float64 reference positions, m. Particle positions are
+        ``reference + displacement`` so that float32 keeps small displacements.
+      radius: (N,) float64 particle radii, m.
+      fixed: (N,) bool, nodes held in place.
+      bond_i, bond_j, bond_vector: the bond table (see ``dshaft.lattice``).
+      contact: unbonded contact law, "none", "linear" or "hertz".
+      dashpots: normal dashpots are compiled in (false for undamped scenes;
+        ``with_params(damping=...)`` turns them on).
+      shear: tangential springs on (ks > 0 somewhere).
+      rotations: rotational degrees of freedom integrated (tangential forces exist).
+      friction: Coulomb cap on tangential forces.
+      breakage: bonds break beyond the tension cut-off ``eps_max``.
+      gravity: gravity along -z is applied.
+      loads: applied loads.
+      neighbour_capacity: slots per particle for unbonded contacts (0 = automatic).
+      lattice_spacing: nominal spacing d for lattice scenes, m (0 otherwise).
+      orientation: lattice orientation string ("100", "111" or "").
+    """
+
+    builder: str
+    builder_args: tuple
+    reference: np.ndarray
+    radius: np.ndarray
+    fixed: np.ndarray
+    bond_i: np.ndarray
+    bond_j: np.ndarray
+    bond_vector: np.ndarray
+    contact: str = "none"
+    dashpots: bool = True
+    shear: bool = False
+    rotations: bool = False
+    friction: bool = False
+    breakage: bool = False
+    gravity: bool = False
+    loads: tuple = ()
+    neighbour_capacity: int = 0
+    lattice_spacing: float = 0.0
+    orientation: str = ""
+
+    def __post_init__(self):
+        # int32 indices work the same with and without jax_enable_x64.
+        for name in ("bond_i", "bond_j"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), np.int32))
+
+    @property
+    def n_particles(self) -> int:
+        return int(self.reference.shape[0])
+
+    def for_params(self, names) -> "MechConfig":
+        """Setting a parameter whose schema entry ``enables`` a flag switches it on
+        (``damping`` on an undamped scene compiles the dashpots in)."""
+        from dshaft import params as schema
+
+        table = schema.schema("mechanics")
+        flags = {table[n].enables for n in names if n in table and table[n].enables}
+        off = {f: True for f in flags if not getattr(self, f)}
+        return dataclasses.replace(self, **off) if off else self
+
+    @property
+    def n_bonds(self) -> int:
+        return int(self.bond_i.shape[0])
+
+
+class MechState(NamedTuple):
+    """Evolving state of a mechanics scene (SI units).
+
+    displacement, velocity, force: (N, 3) from the reference positions; ``force`` is
+    the total force of the last evaluation (velocity Verlet keeps it).
+    angular_velocity, torque: (N, 3), or None without rotations.
+    bond_intact: (B,) bool. bond_shear: (B, 3) tangential spring extension, or None.
+    contacts: the unbonded-contact state (``dshaft.contacts.ContactState``) or None.
+    time: seconds. dissipated: work dissipated by damping and friction, J.
+    external_work: work done on the system by loads and prescribed motion, J.
+    elastic: elastic energy stored in bonds and contacts at the last evaluation, J.
+    damping_force: (N, 3) bond dashpot force of the last evaluation (kept so that
+      the dissipated work is the scheme's exact discrete work), or None.
+    """
+
+    displacement: jax.Array
+    velocity: jax.Array
+    force: jax.Array
+    angular_velocity: Any
+    torque: Any
+    bond_intact: jax.Array
+    bond_shear: Any
+    contacts: Any
+    time: jax.Array
+    dissipated: jax.Array
+    external_work: jax.Array
+    elastic: jax.Array
+    damping_force: Any = None
+
+
+def position(config: MechConfig, state: MechState) -> jax.Array:
+    """Absolute positions ``reference + displacement``, (N, 3)."""
+    return jnp.asarray(config.reference, state.displacement.dtype) + state.displacement

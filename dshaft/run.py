@@ -1,0 +1,45 @@
+"""``dshaft.run``: any scene forward in time, dispatched on its config's type.
+
+Mechanics scenes (``MechConfig``) go to ``dshaft.mechanics.driver.run_mechanics``,
+thermal scenes (``ThermalConfig``) to ``dshaft.thermal.run.run_thermal``.
+"""
+
+from __future__ import annotations
+
+from dshaft.errors import InputError
+from dshaft.mechanics.config import MechConfig
+from dshaft.mechanics.driver import run_mechanics
+from dshaft.result import Result
+from dshaft.scene import Scene
+from dshaft.thermal.network import ThermalConfig
+from dshaft.thermal.run import run_thermal
+
+DRIVERS = {MechConfig: run_mechanics, ThermalConfig: run_thermal}
+
+
+def run(scene: Scene, duration=None, n_steps=None, dt=None, **kwargs) -> Result:
+    """Run a scene forward; see ``Result`` for what comes back.
+
+    Give ``duration`` (s) or ``n_steps``; ``dt`` (s), or None for a safe fraction of
+    the critical step (``safety``, default 0.1 for mechanics).
+
+    Mechanics: ``receivers`` {quantity: node indices} with quantity in position /
+    displacement / velocity / acceleration / force (displacement from the
+    reference lattice keeps full precision in float32, absolute position does
+    not); ``sample_every`` in steps, or None (the default) for at most 1000
+    evenly spaced samples; ``energy`` True (every term, the default), False, or a
+    list of terms (kinetic, rotational, elastic, gravitational, dissipated,
+    external, total): terms not asked for are not computed; ``kernel`` "auto",
+    "generic" or "stencil" (see ``dshaft.make_simulator``).
+    Thermal scenes take ``probes`` and ``sample_every`` in seconds (see
+    ``dshaft.thermal``).
+    Both: ``dtype`` "float32"/"float64" (default: float64 when jax_enable_x64 is on,
+    else float32); ``output``: an HDF5 path written at the end, and also when the
+    run is interrupted or fails, with what was recorded so far; ``progress``: a
+    progress bar.
+    """
+    driver = DRIVERS.get(type(scene.config))
+    if driver is None:
+        raise InputError(f"dshaft.run has no driver for a {type(scene.config).__name__} "
+                         "scene")
+    return driver(scene, duration=duration, n_steps=n_steps, dt=dt, **kwargs)

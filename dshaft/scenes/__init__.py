@@ -1,0 +1,22 @@
+"""Scene builders: each returns a ``Scene`` ready for ``dshaft.run`` / ``dshaft.relax``.
+
+Mechanics (``simple``): ``ball_stack``, ``ball_chain``, ``fcc_block``,
+``binary_collision``, and ``with_load``. Thermal (``thermal``): ``drilled_shaft``,
+``thermal_slab``, ``thermal_cylinder``. ``BUILDERS`` lists the builders a TOML
+scene file may name.
+"""
+
+from dshaft.scenes import simple, thermal
+from dshaft.scenes.simple import (
+    ball_chain,
+    ball_stack,
+    binary_collision,
+    fcc_block,
+    with_load,
+)
+from dshaft.scenes.thermal import drilled_shaft, thermal_cylinder, thermal_slab
+
+BUILDERS = simple.BUILDERS + tuple(thermal.__all__)
+
+__all__ = ["BUILDERS", "ball_chain", "ball_stack", "binary_collision", "drilled_shaft",
+           "fcc_block", "thermal_cylinder", "thermal_slab", "with_load"]
