@@ -1,15 +1,34 @@
-"""Command line: ``dshaft run | validate | bench | calibrate``.
+"""Command line: ``dshaft run | validate | bench``, plus the commands that installed
+packages add through the entry-point group ``dshaft.commands`` (calibration adds
+``dshaft calibrate``): each entry point is a record with ``name``, ``help`` and
+``main(argv) -> int``.
 
 Bad input prints one line (``dshaft: error: ...``) and exits with status 2, with no
-traceback; ``validate`` exits 1 when a case fails.
+traceback; ``validate`` exits 1 when a case fails. x64 is switched on here, at the
+entry, so that float64 is available; the working dtype of each command is then an
+explicit argument (float64, or float32 with ``--float32``).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from importlib.metadata import entry_points
 
+import jax
+
+import dshaft
+from dshaft.bench import cli as bench_cli
 from dshaft.errors import InputError, SimulationError
+from dshaft.scenes.files import read_scene_file
+from dshaft.validation import cli as validation_cli
+
+COMMAND_GROUP = "dshaft.commands"
+
+
+def _plugins() -> dict:
+    """name -> command record of every installed package's command."""
+    return {cmd.name: cmd for cmd in (ep.load() for ep in entry_points(group=COMMAND_GROUP))}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -17,10 +36,10 @@ class _Parser(argparse.ArgumentParser):
         raise InputError(message)
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(plugins: dict) -> argparse.ArgumentParser:
     p = _Parser(prog="dshaft", description="Differentiable drilled-shaft simulator")
     p.add_argument("--float32", action="store_true",
-                   help="run in float32 (default float64 for validate and run)")
+                   help="work in float32 (default float64)")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
     r = sub.add_parser("run", help="run a scene described in TOML")
     r.add_argument("scene", help="scene TOML file")
@@ -38,18 +57,16 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--plots", metavar="DIR")
     b.add_argument("--sections", metavar="LIST", help="comma-separated section numbers")
     b.add_argument("--sizes", metavar="LIST", help="particle counts for throughput")
-    c = sub.add_parser("calibrate", help="calibrate micro-parameters (calibration/)")
-    c.add_argument("rest", nargs=argparse.REMAINDER)
+    for name, cmd in plugins.items():
+        sub.add_parser(name, help=cmd.help).add_argument("rest", nargs=argparse.REMAINDER)
     return p
 
 
 def _run(args) -> int:
-    import dshaft
-    from dshaft.scenes.files import read_scene_file
-
     scene, run_kwargs = read_scene_file(args.scene)
     try:
-        result = dshaft.run(scene, output=args.output, progress=args.progress, **run_kwargs)
+        result = dshaft.run(scene, output=args.output, progress=args.progress,
+                            dtype=args.dtype, **run_kwargs)
     except SimulationError as exc:
         print(f"dshaft: error: {exc}", file=sys.stderr)
         return 1
@@ -60,34 +77,21 @@ def _run(args) -> int:
     return 0
 
 
-def _calibrate(args) -> int:
-    try:
-        from calibration.cli import main as calibrate_main
-    except ImportError:
-        raise InputError("the calibration package is not installed") from None
-    return calibrate_main(args.rest)
-
-
 def main(argv=None) -> int:
     try:
-        args = _parser().parse_args(argv)
-        import jax
-
-        if args.command != "bench":
-            jax.config.update("jax_enable_x64", not args.float32)
+        plugins = _plugins()
+        args = _parser(plugins).parse_args(argv)
+        jax.config.update("jax_enable_x64", True)
+        args.dtype = "float32" if args.float32 else "float64"
         if args.command == "run":
             return _run(args)
         if args.command == "validate":
-            from dshaft.validation.cli import main as validate_main
-
-            return validate_main(args)
+            return validation_cli.main(args)
         if args.command == "bench":
-            from dshaft.bench.sections import main as bench_main
-
-            return bench_main(args)
-        if args.command == "calibrate":
-            return _calibrate(args)
-        _parser().print_help()
+            return bench_cli.main(args)
+        if args.command in plugins:
+            return plugins[args.command].main(args.rest)
+        _parser(plugins).print_help()
         return 2
     except InputError as exc:
         print(f"dshaft: error: {exc}", file=sys.stderr)

@@ -10,9 +10,13 @@ trace per receiver, offset by its distance from the loaded face).
 import argparse
 
 import jax
+import matplotlib
 import numpy as np
 
 import dshaft
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
 
 
 def main():
@@ -27,32 +31,25 @@ def main():
     scene = dshaft.scenes.fcc_block(cells=tuple(args.cells), spacing=spacing, density=2400.0,
                                     kn=kn, ks=0.0, restitution=1.0, fixed="none",
                                     periodic=(True, True, False))
-    # The pulse lasts ten times the one-bond transit time, so the lattice carries it
-    # without much dispersion.
     mass = float(scene.params["mass"])
-    pulse = 10 * spacing / (spacing * np.sqrt(kn / mass))
+    c_p = spacing * np.sqrt(kn / mass)  # PHYSICS.md: [100] with ks = 0
+    # The pulse lasts ten one-bond transit times d / c_p, so the lattice carries it
+    # without much dispersion.
+    pulse = 10 * spacing / c_p
     scene = dshaft.scenes.with_load(scene, "half_sine", "top", direction=(0, 0, -1),
                                     amplitude=10.0, duration=pulse)
     ref = scene.config.reference
-    axis = np.argsort(ref[:, 2])[::-1]
     # One receiver per layer: the node of each layer closest to the block's axis.
     centre = ref[:, :2].mean(0)
     layers = np.unique(np.round(ref[:, 2], 9))[::-1]
     nodes = [int(np.argmin(np.where(np.isclose(ref[:, 2], z), np.linalg.norm(
         ref[:, :2] - centre, axis=1), np.inf))) for z in layers]
-    del axis
     height = layers[0] - layers[-1]
-    c_p = spacing * np.sqrt(kn / mass)  # PHYSICS.md: [100] with ks = 0
     result = dshaft.run(scene, duration=1.5 * height / c_p + pulse,
-                        receivers={"velocity": nodes}, sample_every=4)
+                        receivers={"velocity": nodes}, sample_every=4, dtype="float64")
     result.save(args.out)
     print(f"{len(nodes)} receivers, {len(result.times)} samples, dt = {result.dt:.3g} s; "
           f"wrote {args.out}")
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     v = np.asarray(result.receivers["velocity"])[:, :, 2]
     t = np.asarray(result.times) * 1e3

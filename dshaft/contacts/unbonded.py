@@ -118,7 +118,7 @@ def contact_forces(config, params, pos, vel, omega, cstate, mass, dt):
     per_slot = jax.vmap(
         jax.vmap(one, in_axes=(None, 0, None, 0, None, 0, None, 0, None, 0, 0, 0))
     )
-    w = omega if omega is not None else None
+    w = omega
     f, t, history, diss, energy = per_slot(
         pos,
         pos[j],

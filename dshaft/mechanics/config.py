@@ -138,6 +138,29 @@ class MechState(NamedTuple):
     damping_force: Any = None
 
 
+def initial_state(n: int, n_bonds: int, velocity=None, shear: bool = False,
+                  rotations: bool = False) -> MechState:
+    """A scene at rest in its reference configuration (float64 numpy): ``n``
+    particles, ``n_bonds`` intact bonds, ``velocity`` (N, 3) m/s or None for zero;
+    ``shear`` adds the (B, 3) bond shear springs, ``rotations`` the angular
+    velocities and torques. What builders (and hand-made scenes) start from."""
+    zeros = np.zeros((n, 3))
+    return MechState(
+        displacement=zeros,
+        velocity=zeros.copy() if velocity is None else np.asarray(velocity, float),
+        force=zeros.copy(),
+        angular_velocity=zeros.copy() if rotations else None,
+        torque=zeros.copy() if rotations else None,
+        bond_intact=np.ones(n_bonds, bool),
+        bond_shear=np.zeros((n_bonds, 3)) if shear else None,
+        contacts=None,
+        time=np.float64(0.0),
+        dissipated=np.float64(0.0),
+        external_work=np.float64(0.0),
+        elastic=np.float64(0.0),
+    )
+
+
 def position(config: MechConfig, state: MechState) -> jax.Array:
     """Absolute positions ``reference + displacement``, (N, 3)."""
     return jnp.asarray(config.reference, state.displacement.dtype) + state.displacement

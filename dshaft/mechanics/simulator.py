@@ -106,7 +106,7 @@ def _make(config, shapes: tuple, kernel: str) -> Simulator:
     if not isinstance(config, MechConfig):
         raise InputError(f"no simulator for a {type(config).__name__} scene")
     backend = choose_backend(config, dict(shapes), kernel)
-    if backend.reason and _looks_regular(config) and kernel == "auto":
+    if backend.kernel == "generic" and _looks_regular(config) and kernel == "auto":
         warnings.warn(
             f"this {config.builder} scene runs on the {backend.describe()} path "
             f"(much slower than the sub-lattice stencil): {backend.reason}",
@@ -130,8 +130,10 @@ def _stencil_obstacle(config: MechConfig, shapes: dict) -> str:
     if config.breakage:
         return "bond breakage (eps_max) needs the generic bond law"
     if config.orientation != "100":
-        return (f"orientation {config.orientation or 'none'!r}: the stencil "
-                "handles '100' lattices")
+        if not config.orientation:
+            return "the scene is not an FCC lattice"
+        return (f"orientation {config.orientation!r}: the stencil handles '100' "
+                "lattices")
     for name in ("kn", "damping"):
         if shapes.get(name, ()) != ():
             return (f"params[{name!r}] is an array of shape {shapes[name]}: the "

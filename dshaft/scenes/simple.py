@@ -15,7 +15,7 @@ import dataclasses
 from dshaft import checks, lattice
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
-from dshaft.mechanics.config import Load, MechConfig, MechState
+from dshaft.mechanics.config import Load, MechConfig, initial_state
 from dshaft.mechanics.terms import scene_params
 from dshaft.scene import Scene
 
@@ -25,24 +25,6 @@ BUILDERS = ("ball_stack", "ball_chain", "fcc_block", "binary_collision")
 
 def _zeta(e: float) -> float:
     return float(damping_ratio_from_restitution(np.float64(e)))
-
-
-def _initial_state(n: int, n_bonds: int, velocity=None, shear=False, rotations=False):
-    zeros = np.zeros((n, 3))
-    return MechState(
-        displacement=zeros,
-        velocity=zeros.copy() if velocity is None else np.asarray(velocity, float),
-        force=zeros.copy(),
-        angular_velocity=zeros.copy() if rotations else None,
-        torque=zeros.copy() if rotations else None,
-        bond_intact=np.ones(n_bonds, bool),
-        bond_shear=np.zeros((n_bonds, 3)) if shear else None,
-        contacts=None,
-        time=np.float64(0.0),
-        dissipated=np.float64(0.0),
-        external_work=np.float64(0.0),
-        elastic=np.float64(0.0),
-    )
 
 
 def _params(mass, kn, **values):
@@ -90,7 +72,7 @@ def ball_stack(n_balls: int = 9, diameter: float = 1.0, mass: float = 1.5708,
         gravity=gravity > 0,
     )
     params = _params(mass, kn, damping=_zeta(restitution), gravity=gravity)
-    return Scene(config, params, _initial_state(n, 0))
+    return Scene(config, params, initial_state(n, 0))
 
 
 def ball_chain(n_balls: int = 100, spacing: float = 1.0, mass: float = 1.5708,
@@ -130,7 +112,7 @@ def ball_chain(n_balls: int = 100, spacing: float = 1.0, mass: float = 1.5708,
         lattice_spacing=float(spacing),
     )
     params = _params(mass, kn, damping=_zeta(restitution))
-    return Scene(config, params, _initial_state(n, lat.n_bonds, velocity))
+    return Scene(config, params, initial_state(n, lat.n_bonds, velocity))
 
 
 def _count(name, value, minimum: int) -> int:
@@ -233,7 +215,7 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
         friction=0.0 if friction is None else friction,
         eps_max=np.inf if eps_max is None else eps_max, gravity=gravity,
     )
-    return Scene(config, params, _initial_state(lat.n_nodes, lat.n_bonds, None, shear, rot))
+    return Scene(config, params, initial_state(lat.n_nodes, lat.n_bonds, None, shear, rot))
 
 
 def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: float = 1.0,
@@ -286,7 +268,7 @@ def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: fl
     )
     params = _params(mass, 0.0 if kn is None else kn, damping=zeta,
                      youngs=youngs, poisson=poisson)
-    return Scene(config, params, _initial_state(2, 0, vel))
+    return Scene(config, params, initial_state(2, 0, vel))
 
 
 def with_load(scene: Scene, kind: str, nodes, direction=(0.0, 0.0, -1.0),

@@ -19,22 +19,26 @@ The law is the one of ``bonds.bond_forces`` without shear and breakage:
 ``N = k_n (d - |x_j - x_i|) + C v_approach``, ``C = 2 zeta sqrt(m* k_n)`` (seed
 eqs. 5.26 and 5.28), force on i ``-N n_ij``. The stretch is formed from the relative
 displacement (``2 e.du + du.du``), never as the difference of two lengths, so it
-keeps its precision in float32. The path applies (``applicable``) when the config is
-a bonded "100" lattice whose bond table is exactly every nearest-neighbour pair of
-its nodes (periodic wraps included), with no shear springs, no rotations and no
-breakage, and (``supports``) when ``kn`` and ``damping`` are scalars (a per-bond
-array takes the generic path). Both are static decisions: they depend on the config
-and on parameter shapes only, so the compiled step holds one path or the other.
+keeps its precision in float32. Which scenes it serves (a bonded "100" lattice whose
+bond table is every nearest-neighbour pair of its nodes, no shear springs, rotations
+or breakage, scalar ``kn`` and ``damping``) is decided once, by
+``dshaft.mechanics.simulator.make_simulator``; this module does not re-check it.
 
 Cost (issue 5): a full block whose particles are in lexicographic site order (every
 ``fcc_block``) maps to the sub-lattices by a reshape (``Layout.compact``): no gather
 per step and no scatter in its transpose; other lattices (a shaft in its soil) use
 index tables and a mask of occupied sites. Between observations the time loop runs
-on the sub-lattice arrays themselves (``dshaft.packed``), so neither conversion is
-paid per step. The step leaves the stored energy to the observer (``elastic_energy``, called by ``integrate.energies``). Without dashpots
-the bond forces carry a hand-written reverse pass (``_spring_forces``): the same
+on the sub-lattice arrays themselves (``backends.packed``), so neither conversion is
+paid per step. The step leaves the stored energy to the observer
+(``elastic_energy``, called by ``dshaft.mechanics.energy``). Without dashpots the
+bond forces carry a hand-written reverse pass (``_spring_forces``): the same
 24-family stencil applied to the cotangent (the bond stiffness matrices are
 symmetric), instead of the autodiff transpose of every slice, pad and product.
+
+Where a per-bond field (a defect's stiffness, a thermal strain in the rest length)
+enters: ``_spring_scale`` and ``sub_forces`` form each family's scale from ``kn``
+and the rest length; a per-bond array becomes one array per family over its box
+(``_box``), and ``make_simulator``'s obstacle for it goes.
 """
 
 from __future__ import annotations
@@ -160,7 +164,7 @@ def _spring_scale(lay: Layout, u: _Field, fam: Family, occ):
 def elastic_energy(config, params, disp) -> jax.Array:
     """Stored bond energy, J, at displacement ``disp`` (N, 3): the ``energy`` of
     ``bond_forces`` (the step leaves it to the observer, see
-    ``integrate.energies``), each bond counted once (one family each)."""
+    ``dshaft.mechanics.energy``), each bond counted once (one family each)."""
     lay = layout(config)
     dtype = disp.dtype
     kn = jnp.asarray(params["kn"], dtype)

@@ -1,4 +1,5 @@
-"""The mechanics step and dshaft.run: oracles, invariants, gradients, compilation."""
+"""dshaft.run on mechanics scenes: oracles, invariants, gradients, sampling,
+interruption, compilation."""
 
 import jax
 import jax.numpy as jnp
@@ -6,45 +7,22 @@ import numpy as np
 import pytest
 
 import dshaft
-from dshaft import simulate, timestep
-from dshaft.errors import InputError, StabilityError
-from dshaft.validation_cases import chain_exact_velocity
-
-
-def test_chain_critical_step_matches_sqrt_m_over_k():
-    # A fixed-free chain's highest frequency tends to 2 sqrt(k/m): h_crit -> sqrt(m/k).
-    scene = dshaft.scenes.ball_chain(n_balls=200, kn=4000.0, mass=1.5708, restitution=1.0)
-    h = timestep.critical_time_step(scene.config, scene.params)
-    exact_omega = 2 * np.sqrt(4000.0 / 1.5708) * np.cos(np.pi / (2 * 199 + 1))
-    assert h == pytest.approx(2 / exact_omega / 1.02, rel=2e-3)
-    assert h == pytest.approx(np.sqrt(1.5708 / 4000.0), rel=0.03)
-
-
-def test_critical_step_of_fcc_block_against_dense_eigenvalues():
-    scene = dshaft.scenes.fcc_block(cells=(2, 2, 2), spacing=0.1, kn=1e6, ks=3e5,
-                                    fixed="none", rotations=False)
-    cfg = scene.config
-    n = cfg.n_particles
-    k = np.zeros((3 * n, 3 * n))
-    for i, j, v in zip(cfg.bond_i, cfg.bond_j, cfg.bond_vector):
-        e = v / np.linalg.norm(v)
-        block = 1e6 * np.outer(e, e) + 3e5 * (np.eye(3) - np.outer(e, e))
-        for a, b, s in ((i, i, 1), (j, j, 1), (i, j, -1), (j, i, -1)):
-            k[3 * a:3 * a + 3, 3 * b:3 * b + 3] += s * block
-    omega = np.sqrt(np.linalg.eigvalsh(k / float(scene.params["mass"])).max())
-    assert timestep.omega_max(cfg, scene.params) == pytest.approx(1.02 * omega, rel=1e-3)
+from dshaft.errors import InputError
+from dshaft.mechanics import driver, energy
+from dshaft.mechanics.simulator import make_simulator
+from dshaft.validation.reference import chain_velocity
 
 
 def test_undamped_chain_matches_exact_discrete_solution():
     n = 30
     scene = dshaft.scenes.ball_chain(n_balls=n, restitution=1.0)
     nodes = [1, 10, 29]
-    coarse = dshaft.run(scene, duration=1.0, receivers={"velocity": nodes})
+    coarse = dshaft.run(scene, duration=1.0, receivers={"velocity": nodes}, sample_every=1)
     fine = dshaft.run(scene, duration=1.0, dt=coarse.dt / 4,
                       receivers={"velocity": nodes}, sample_every=4)
     errors = []
     for r in (coarse, fine):
-        exact = chain_exact_velocity(n, 4000.0, 1.5708, 1.0, np.asarray(r.times), nodes)
+        exact = chain_velocity(n, 4000.0, 1.5708, 1.0, np.asarray(r.times), nodes)
         sim = np.asarray(r.receivers["velocity"])[:, :, 2]
         errors.append(np.linalg.norm(sim - exact) / np.linalg.norm(exact))
     assert errors[1] < 0.02
@@ -62,7 +40,8 @@ def test_stack_conserves_energy_and_momentum_free_block():
     rng = np.random.default_rng(1)
     vel = rng.normal(0, 0.1, (block.n_particles, 3))
     block = block.with_state(block.state._replace(velocity=vel))
-    r = dshaft.run(block, n_steps=400, receivers={"velocity": list(range(block.n_particles))})
+    r = dshaft.run(block, n_steps=400, receivers={"velocity": list(range(block.n_particles))},
+                   sample_every=1)
     mom = np.asarray(r.receivers["velocity"]).sum(1)
     assert np.allclose(mom, vel.sum(0), atol=1e-11)
     # Random velocities excite the highest modes, whose Verlet energy error is
@@ -120,27 +99,6 @@ def test_gradient_through_shear_and_mass_of_block():
         assert float(g[key]) == pytest.approx(float(fd), rel=1e-5)
 
 
-def test_jit_matches_eager_and_step_compiles_once():
-    scene = dshaft.scenes.fcc_block(cells=(1, 1, 2), spacing=0.1, kn=1e5, ks=1e4)
-    params, state = simulate.prepare(scene, jnp.float64)
-    sim = simulate.simulator(scene.config)
-    eager = state
-    with jax.disable_jit():
-        for _ in range(3):
-            eager = sim.step(params, eager, 1e-4)
-    jitted = jax.jit(sim.step)
-    s = state
-    for _ in range(3):
-        s = jitted(params, s, 1e-4)
-    assert np.allclose(eager.displacement, s.displacement, rtol=1e-12, atol=1e-18)
-    # Same layout, new numbers: no recompilation.
-    before = jitted._cache_size()
-    other = scene.with_params(kn=2e5)
-    p2, s2 = simulate.prepare(other, jnp.float64)
-    jitted(p2, s2, 1e-4)
-    assert jitted._cache_size() == before
-
-
 def test_result_fields_and_shapes():
     scene = dshaft.scenes.ball_chain(n_balls=100)
     r = dshaft.run(scene, n_steps=50, receivers={"velocity": [0, 50, 99],
@@ -152,13 +110,6 @@ def test_result_fields_and_shapes():
         assert r.energy[key].shape == (11,)
     assert r.final.position.shape == (100, 3)
     assert r.dt <= r.critical_dt
-
-
-def test_unstable_dt_is_refused_with_the_limit():
-    scene = dshaft.scenes.ball_chain()
-    h = timestep.critical_time_step(scene.config, scene.params)
-    with pytest.raises(StabilityError, match=f"{h:.6g}"):
-        dshaft.run(scene, n_steps=10, dt=1.01 * h)
 
 
 @pytest.mark.parametrize("kwargs,match", [
@@ -174,41 +125,18 @@ def test_bad_run_arguments(kwargs, match):
         dshaft.run(dshaft.scenes.ball_chain(n_balls=5), **kwargs)
 
 
-@pytest.mark.parametrize("builder,kwargs,match", [
-    ("ball_stack", {"mass": -1.0}, "mass"),
-    ("ball_stack", {"kn": 0.0}, "kn"),
-    ("ball_chain", {"restitution": 1.5}, "restitution"),
-    ("ball_chain", {"restitution": 0.0}, "restitution"),
-    ("fcc_block", {"spacing": 0.0}, "spacing"),
-    ("fcc_block", {"fixed": "botom"}, "bottom"),
-    ("binary_collision", {"poisson": 0.5}, "poisson"),
-    ("binary_collision", {"contact": "linear"}, "kn"),
-])
-def test_bad_builder_input(builder, kwargs, match):
-    with pytest.raises(InputError, match=match):
-        getattr(dshaft.scenes, builder)(**kwargs)
-
-
-def test_with_params_suggests_the_closest_name():
-    with pytest.raises(InputError, match="did you mean 'kn'"):
-        dshaft.scenes.ball_chain().with_params(kn_=1.0)
-
-
 def test_float32_keeps_small_displacements():
     # Displacements are stored relative to the reference lattice, so float32 resolves
     # a 1e-9 m motion 100 m from the origin.
     results = {}
-    for flag in (True, False):
-        jax.config.update("jax_enable_x64", flag)
-        try:
-            scene = dshaft.scenes.ball_chain(n_balls=100, impulse_velocity=1e-6)
-            r = dshaft.run(scene, n_steps=100, receivers={"displacement": [99]})
-            results[flag] = np.asarray(r.receivers["displacement"])[:, 0, 2]
-        finally:
-            jax.config.update("jax_enable_x64", True)
-    scale = np.abs(results[True]).max()
+    for dtype in ("float64", "float32"):
+        scene = dshaft.scenes.ball_chain(n_balls=100, impulse_velocity=1e-6)
+        r = dshaft.run(scene, n_steps=100, receivers={"displacement": [99]}, dtype=dtype)
+        assert r.receivers["displacement"].dtype == np.dtype(dtype)
+        results[dtype] = np.asarray(r.receivers["displacement"])[:, 0, 2]
+    scale = np.abs(results["float64"]).max()
     assert scale > 1e-8
-    assert np.allclose(results[False], results[True], rtol=0, atol=1e-5 * scale)
+    assert np.allclose(results["float32"], results["float64"], rtol=0, atol=1e-5 * scale)
 
 
 def test_constant_end_load_stretches_chain_by_n_over_k():
@@ -231,7 +159,7 @@ def test_ctrl_c_keeps_the_samples_recorded_so_far(tmp_path, monkeypatch):
     rng = np.random.default_rng(0)
     scene = scene.with_state(scene.state._replace(
         velocity=rng.normal(0, 0.01, (scene.n_particles, 3))))
-    real = simulate.compiled_rollout
+    real = driver.compiled_rollout
     calls = {"n": 0}
 
     def interrupt_on_third(*args):
@@ -245,11 +173,12 @@ def test_ctrl_c_keeps_the_samples_recorded_so_far(tmp_path, monkeypatch):
 
         return wrapped
 
-    monkeypatch.setattr(simulate, "compiled_rollout", interrupt_on_third)
+    monkeypatch.setattr(driver, "compiled_rollout", interrupt_on_third)
     out = tmp_path / "partial.h5"
-    r = dshaft.run(scene, n_steps=30000, receivers={"velocity": [0]}, output=out)
+    r = dshaft.run(scene, n_steps=30000, receivers={"velocity": [0]}, output=out,
+                   sample_every=1)
     assert r.interrupted
-    chunks = simulate._host_chunks(30000, scene.n_particles, 1)
+    chunks = driver._host_chunks(30000, scene.n_particles, 1)
     assert len(chunks) >= 3
     assert len(r.times) == 1 + chunks[0] + chunks[1]
     back = dshaft.load(out)
@@ -259,7 +188,8 @@ def test_ctrl_c_keeps_the_samples_recorded_so_far(tmp_path, monkeypatch):
 def test_energy_balance_closes_with_damping_at_second_order():
     errors = []
     for safety in (0.1, 0.05):
-        r = dshaft.run(dshaft.scenes.ball_chain(restitution=0.3), duration=8.0, safety=safety)
+        r = dshaft.run(dshaft.scenes.ball_chain(restitution=0.3), duration=8.0,
+                       safety=safety, sample_every=1)
         total = np.asarray(r.energy["total"])
         assert float(r.energy["dissipated"][-1]) > 0.9 * float(total[0])
         errors.append(np.max(np.abs(total - total[0])) / total[0])
@@ -274,21 +204,29 @@ def test_energy_balance_closes_with_damping_at_second_order():
     assert np.max(np.abs(np.asarray(r.energy["total"]))) < 1e-3 * float(r.energy["external"][-1])
 
 
-def test_undamped_scene_compiles_no_dashpots_until_damping_is_set():
-    scene = dshaft.scenes.ball_chain(restitution=1.0)
-    assert not scene.config.dashpots
-    assert scene.with_params(damping=0.1).config.dashpots
-
-
 def test_run_compiles_once_for_new_parameter_values():
     scene = dshaft.scenes.ball_chain(n_balls=16)
-    dshaft.run(scene, n_steps=40, dt=1e-3, receivers={"velocity": [3]})
-    roll = simulate.compiled_rollout(
-        simulate.simulator(scene.config).stepper,
-        simulate.observer(scene.config, (("velocity", (3,)),)), 40, 1)
-    size = roll._cache_size()
-    assert size >= 1
+    dshaft.run(scene, n_steps=40, dt=1e-3, receivers={"velocity": [3]}, sample_every=1)
+    sim = make_simulator(scene.config, scene.params)
+    observe = driver.observer(sim, scene.config, (("velocity", (3,)),), energy.TERMS)
+    roll = driver.compiled_rollout(sim, observe, 40, 1)
+    assert roll.traces == 1
     for kn in (3000.0, 5000.0):
         dshaft.run(scene.with_params(kn=kn, mass=2.0), n_steps=40, dt=1e-3,
-                   receivers={"velocity": [3]})
-    assert roll._cache_size() == size
+                   receivers={"velocity": [3]}, sample_every=1)
+    assert roll.traces == 1
+
+
+def test_default_sampling_is_bounded_and_energy_only_when_asked():
+    scene = dshaft.scenes.ball_chain(n_balls=16)
+    r = dshaft.run(scene, n_steps=5000, dt=1e-3, receivers={"velocity": [3]})
+    assert len(r.times) == 1 + driver.DEFAULT_SAMPLES
+    assert float(r.times[-1]) == pytest.approx(5.0)
+    few = dshaft.run(scene, n_steps=30, dt=1e-3)
+    assert len(few.times) == 31  # short runs still record every step
+    only = dshaft.run(scene, n_steps=30, dt=1e-3, energy=["kinetic"])
+    assert list(only.energy) == ["kinetic"] and "energy_drift" not in only.summary
+    np.testing.assert_allclose(only.energy["kinetic"], few.energy["kinetic"], rtol=1e-12)
+    assert dshaft.run(scene, n_steps=30, dt=1e-3, energy=False).energy == {}
+    with pytest.raises(InputError, match="energy term"):
+        dshaft.run(scene, n_steps=30, dt=1e-3, energy=["heat"])

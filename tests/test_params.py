@@ -1,0 +1,44 @@
+"""The parameter schema: one declaration per law or term, read by every consumer."""
+
+import pytest
+
+from dshaft import params
+from dshaft.contacts import LAWS, bonds
+from dshaft.mechanics import terms
+from dshaft.params import Param
+
+
+def test_every_mechanics_law_declares_its_parameters():
+    table = params.schema("mechanics")
+    for p in bonds.PARAMS + tuple(p for law in LAWS.values() for p in law.params):
+        assert table[p.name].unit == p.unit
+    assert table["kn"].per_bond and table["mass"].per_particle
+    assert not table["gravity"].per_bond
+    assert table["damping"].enables == "dashpots"
+    assert params.unit("youngs") == "Pa" and params.unit("kn") == "N/m"
+    assert params.unit("no_such_parameter") == ""
+
+
+def test_defaults_fill_from_the_schema_and_refuse_unknown_names():
+    out = params.defaults("mechanics", kn=5.0)
+    assert float(out["kn"]) == 5.0 and float(out["ks"]) == 0.0
+    with pytest.raises(KeyError, match="knn"):
+        params.defaults("mechanics", knn=1.0)
+
+
+def test_a_new_term_is_one_registration_and_units_must_agree():
+    try:
+        params.register("test-kind", "spring", (Param("k", "N/m", 1.0, "stiffness"),))
+        params.register("test-kind", "damper", (Param("c", "N s/m", 0.0, "damping"),))
+        assert list(params.defaults("test-kind")) == ["k", "c"]
+        with pytest.raises(ValueError, match="unit"):
+            params.register("test-kind", "other", (Param("k", "Pa", 0.0, "modulus"),))
+    finally:
+        params._TERMS.pop("test-kind", None)
+
+
+def test_shape_rules_come_from_the_schema():
+    assert terms.shape_allowed("kn", (7,), 4, 7)
+    assert not terms.shape_allowed("kn", (4,), 4, 7)
+    assert terms.shape_allowed("mass", (4,), 4, 7)
+    assert not terms.shape_allowed("gravity", (4,), 4, 7)
