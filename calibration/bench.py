@@ -1,4 +1,6 @@
-"""Calibration benchmarks for ``dshaft bench``: ``calibration_benchmarks(quick)``.
+"""Calibration benchmarks for ``dshaft bench``: ``calibration_benchmarks(quick)``,
+registered through the ``dshaft.bench`` entry point as ``SECTIONS`` (a sub-table of
+the throughput section, key ``"1.calibration"``).
 
 - Batch throughput: a table of concretes and soils calibrated in one compiled,
   vmapped call (``fit_wave_speeds_batch``), targets per second and simulations
@@ -19,8 +21,11 @@ import math
 import time
 
 from calibration import wave_speed as ws
-from calibration.fit import fit_wave_speeds, fit_wave_speeds_batch
+from calibration.batch import fit_wave_speeds_batch
+from calibration.fit import fit_wave_speeds, node_mass
 from calibration.targets import targets_from_material
+from dshaft._util import working_dtype
+from dshaft.bench.registry import Section
 
 # (name, E Pa, nu, rho kg/m^3): concretes and soils.
 MATERIALS = [
@@ -31,23 +36,26 @@ MATERIALS = [
 ]
 
 
-def _forward_speed(spec, mass, kn, c_nom, ks=0.0):
-    params = ws.specimen_params({"mass": mass, "kn": kn, "ks": ks, "damping": 0.0},
-                                ws._dtype())
-    c, _, _ = ws.run_speed(spec, params, c_nom)
+def _forward_speed(spec, mass, kn, c_nom, dtype, ks=0.0) -> float:
+    """One forward measurement (m/s), no gradient."""
+    params = ws.specimen_params({"mass": mass, "kn": kn, "ks": ks}, dtype)
+    c, _, _ = ws.run_speed(spec, params, c_nom, dtype)
     return float(c)
 
 
 def search_counts(target: float = 4000.0, spacing: float = 0.05,
                   density: float = 2400.0, tol: float = 1e-4,
-                  width: float = ws.DEFAULT_WIDTH, max_sims: int = 60) -> dict:
+                  width: float = ws.DEFAULT_WIDTH, max_sims: int = 60,
+                  dtype=None) -> dict:
     """Forward simulations for bisection, secant and the gradient fit (see doc)."""
-    mass = density * spacing**3 / math.sqrt(2.0)
+    dtype = working_dtype(dtype)
+    mass = node_mass(density, spacing)
     spec = ws.build_specimen(spacing, "100", "bulk", "p", False, False, width)
     kn0 = mass * (target / spacing) ** 2
 
     def err(log_kn):
-        return math.log(_forward_speed(spec, mass, math.exp(log_kn), target) / target)
+        c = _forward_speed(spec, mass, math.exp(log_kn), target, dtype)
+        return math.log(c / target)
 
     start = time.perf_counter()
     lo, hi = math.log(kn0 / 4.0), math.log(4.0 * kn0)
@@ -72,7 +80,7 @@ def search_counts(target: float = 4000.0, spacing: float = 0.05,
         n_sec += 1
     t_sec = time.perf_counter() - start
     fit = fit_wave_speeds(target, None, spacing=spacing, density=density,
-                          orientation="100", tol=tol, width=width)
+                          orientation="100", tol=tol, width=width, dtype=dtype)
     return {"bisection": n_bis, "secant": n_sec, "gradient": fit.simulations,
             "seconds_bisection": t_bis, "seconds_secant": t_sec,
             "seconds_gradient": fit.seconds}
@@ -89,24 +97,27 @@ def _secant(fn, x0, tol, max_sims):
     return x1, f1, n
 
 
-def search_counts_2d(youngs=30e9, poisson=0.2, density=2400.0, spacing=0.05,
-                     orientation="111", tol=1e-3, width=ws.DEFAULT_WIDTH,
-                     max_sims=200) -> dict:
+def search_counts_2d(youngs: float = 30e9, poisson: float = 0.2,
+                     density: float = 2400.0, spacing: float = 0.05,
+                     orientation: str = "111", tol: float = 1e-3,
+                     width: float = ws.DEFAULT_WIDTH, max_sims: int = 200,
+                     dtype=None) -> dict:
     """(kn, ks) by the seed's alternating one-at-a-time search (secant on kn for
     c_p, then on ks for c_s, repeat until both hold), against the gradient fit;
     [111] without rotations, forward simulations counted."""
+    dtype = working_dtype(dtype)
     t = targets_from_material(youngs, poisson, density)
-    mass = density * spacing**3 / math.sqrt(2.0)
+    mass = node_mass(density, spacing)
     spec_p = ws.build_specimen(spacing, orientation, "bulk", "p", True, False, width)
     spec_s = ws.build_specimen(spacing, orientation, "bulk", "s", True, False, width)
     u, w = math.log(mass * (t.cp / spacing) ** 2), math.log(mass * (t.cs / spacing) ** 2)
 
     def err_p(u_, w_):
-        c = _forward_speed(spec_p, mass, math.exp(u_), t.cp, math.exp(w_))
+        c = _forward_speed(spec_p, mass, math.exp(u_), t.cp, dtype, math.exp(w_))
         return math.log(c / t.cp)
 
     def err_s(u_, w_):
-        c = _forward_speed(spec_s, mass, math.exp(u_), t.cs, math.exp(w_))
+        c = _forward_speed(spec_s, mass, math.exp(u_), t.cs, dtype, math.exp(w_))
         return math.log(c / t.cs)
 
     start, sims = time.perf_counter(), 0
@@ -120,13 +131,15 @@ def search_counts_2d(youngs=30e9, poisson=0.2, density=2400.0, spacing=0.05,
             break
     seconds = time.perf_counter() - start
     fit = fit_wave_speeds(t.cp, t.cs, spacing=spacing, density=density,
-                          orientation=orientation, rotations=False, tol=tol, width=width)
+                          orientation=orientation, rotations=False, tol=tol, width=width,
+                          dtype=dtype)
     return {"alternating_secant": sims, "gradient": fit.simulations,
             "seconds_alternating_secant": seconds, "seconds_gradient": fit.seconds}
 
 
-def calibration_benchmarks(quick: bool) -> list[dict]:
+def calibration_benchmarks(quick: bool, dtype=None) -> list[dict]:
     """Rows {name, value, unit, method} for ``dshaft bench``."""
+    dtype = working_dtype(dtype)
     rows = []
     width = 12.0 if quick else ws.DEFAULT_WIDTH
     mats = MATERIALS[:2] + MATERIALS[4:5] if quick else MATERIALS
@@ -134,7 +147,7 @@ def calibration_benchmarks(quick: bool) -> list[dict]:
     batch = fit_wave_speeds_batch([x.cp for x in t], [x.cs for x in t],
                                   [x.density for x in t], orientation="111",
                                   rotations=False, iterations=5 if quick else 6,
-                                  width=width)
+                                  width=width, dtype=dtype)
     done = [f for f in batch.fits if f.converged]
     worst = max((max(f.rel_error_cp, f.rel_error_cs) for f in done), default=math.nan)
     left = [f"{name} (c_s/c_p = {f.target_cs / f.target_cp:.3f}: {f.reason})"
@@ -148,7 +161,7 @@ def calibration_benchmarks(quick: bool) -> list[dict]:
     rows.append({"name": "calibration_batch_simulations", "value":
                  batch.simulations_per_second, "unit": "simulations/s",
                  "method": method + " (forward + reverse per simulation)"})
-    counts = search_counts(tol=1e-4, width=width)
+    counts = search_counts(tol=1e-4, width=width, dtype=dtype)
     for name in ("bisection", "secant", "gradient"):
         rows.append({"name": f"calibration_simulations_{name}", "value": counts[name],
                      "unit": "simulations",
@@ -160,7 +173,7 @@ def calibration_benchmarks(quick: bool) -> list[dict]:
                      "unit": "simulations",
                      "method": "not run in --quick (the full run measures it)"})
         return rows
-    counts2 = search_counts_2d(tol=1e-3, width=width)
+    counts2 = search_counts_2d(tol=1e-3, width=width, dtype=dtype)
     for name in ("alternating_secant", "gradient"):
         rows.append({"name": f"calibration_simulations_2d_{name}",
                      "value": counts2[name], "unit": "simulations",
@@ -168,3 +181,8 @@ def calibration_benchmarks(quick: bool) -> list[dict]:
                                f"along [111] without rotations, W = {width:g} d; "
                                f"{counts2['seconds_' + name]:.1f} s"})
     return rows
+
+
+# A sub-table of the throughput section (``dshaft.bench.registry``).
+SECTIONS = [Section(key="1.calibration", title="Calibration: simulations per fit",
+                    run=calibration_benchmarks)]

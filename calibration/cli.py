@@ -1,6 +1,7 @@
 """``dshaft calibrate stiffness | restitution | list``.
 
-Called by ``dshaft.cli`` as ``main(argv) -> int``. Bad input raises ``InputError``
+Registered with the core through the ``dshaft.commands`` entry point as ``COMMAND``;
+``dshaft.cli`` calls ``COMMAND.main(argv) -> int``. Bad input raises ``InputError``
 (dshaft prints one line and exits with status 2). ``--json`` prints the fit's fields
 (``kn, ks, cp, cs, iterations, simulations, history, feasible, target_cp, target_cs,
 rel_error_cp, rel_error_cs`` or ``damping, restitution, iterations, contact_time,
@@ -16,8 +17,24 @@ import argparse
 import json
 import math
 import sys
+import time
+from collections.abc import Callable
+from typing import NamedTuple
 
+from calibration.db import CalibrationDB
+from calibration.fit import WaveSpeedFit, fit_wave_speeds
+from calibration.restitution import RestitutionFit, fit_restitution
+from calibration.targets import targets_from_material
 from dshaft.errors import InputError
+
+
+class Command(NamedTuple):
+    """A ``dshaft`` sub-command contributed by a package beside the core:
+    ``dshaft NAME ARGS...`` calls ``main(ARGS) -> exit status``."""
+
+    name: str
+    help: str
+    main: Callable[[list[str]], int]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -76,10 +93,7 @@ def _clean(value):
     return value
 
 
-def _stiffness(args) -> dict:
-    from calibration.fit import fit_wave_speeds
-    from calibration.targets import targets_from_material
-
+def _stiffness(args) -> tuple[WaveSpeedFit, dict]:
     t = targets_from_material(args.youngs, args.poisson, args.density)
     bar = args.kind == "bar"
     fit = fit_wave_speeds(
@@ -91,9 +105,7 @@ def _stiffness(args) -> dict:
     return fit, fit.to_dict()
 
 
-def _restitution(args) -> dict:
-    from calibration.restitution import fit_restitution
-
+def _restitution(args) -> tuple[RestitutionFit, dict]:
     fit = fit_restitution(target=args.e, contact=args.contact, radius=args.radius,
                           density=args.density, youngs=args.youngs,
                           poisson=args.poisson, velocity=args.velocity, kn=args.kn,
@@ -115,8 +127,6 @@ def _print_fit(out: dict, as_json: bool) -> None:
 
 
 def _list(args) -> int:
-    from calibration.db import CalibrationDB
-
     db = CalibrationDB(args.db)
     rows = db.list()
     if args.json:
@@ -134,8 +144,7 @@ def _list(args) -> int:
 
 
 def main(argv: list[str]) -> int:
-    import time
-
+    """``dshaft calibrate ARGV``: the exit status (see the module docstring)."""
     args = _parser().parse_args(list(argv))
     if args.what is None:
         raise InputError("calibrate: choose stiffness, restitution or list")
@@ -145,11 +154,13 @@ def main(argv: list[str]) -> int:
     fit, out = _stiffness(args) if args.what == "stiffness" else _restitution(args)
     out["seconds"] = time.perf_counter() - start
     if args.save:
-        from calibration.db import CalibrationDB
-
         key = CalibrationDB(args.db).put(fit, material=args.save, notes=args.notes)
         out["saved"] = key
     _print_fit(out, args.json)
     sys.stdout.flush()
     ok = out.get("converged", True) and out.get("feasible", True)
     return 0 if ok else 1
+
+
+COMMAND = Command(name="calibrate", help="calibrate micro-parameters (calibration/)",
+                  main=main)

@@ -25,6 +25,9 @@ import sqlite3
 import time
 from pathlib import Path
 
+import numpy as np
+
+from dshaft._version import __version__
 from dshaft.errors import InputError
 
 SCHEMA_VERSION = 1
@@ -46,21 +49,14 @@ def default_path() -> Path:
 
 
 def _version() -> str:
-    import dshaft
-
-    return str(dshaft.__version__)
+    return str(__version__)
 
 
 def _json_default(obj):
-    try:
-        import numpy as np
-
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-    except ImportError:  # pragma: no cover
-        pass
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
     return float(obj)
 
 

@@ -5,8 +5,9 @@ speed ``v``; the coefficient of restitution is measured from the simulation as
 ``e = (v_1 - v_0)_after / v`` (z components, after the contact has ended), and the
 contact time ``t_c`` as the time the overlap stays positive (linear interpolation of
 the last crossing). ``e`` is differentiable in ``params["damping"]`` (zeta) through
-``dshaft.run``; the fit moves ``u = log zeta`` with the same optax Gauss-Newton chain
-as the stiffness fits (``calibration.fit.gauss_newton``) on ``r = log(e/e_target)``.
+``dshaft.run``; the fit moves ``u = log zeta`` with the step of the stiffness fits
+(``calibration.optim.gn_step``: optax Gauss-Newton, trust region ``MAX_LOG_STEP``) on
+``r = log(e/e_target)``.
 
 - Linear spring-dashpot: (5.28) is exact, ``zeta = -ln e/sqrt(pi^2 + ln^2 e)`` and
   ``t_c = pi/sqrt(k_n/m* - (C/2m*)^2)``; the fit reports the closed form beside its
@@ -26,20 +27,22 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 import dshaft
-from calibration.fit import _bar, make_optimizer
+from calibration import optim
 from dshaft import checks, scenes
-from dshaft._util import concrete
+from dshaft._util import concrete, working_dtype
 from dshaft.contacts.hertz import effective_moduli
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
 
 STEPS_PER_CONTACT = 2000
+MAX_LOG_STEP = 1.0  # trust region in log zeta: at most a factor e per iteration
 
 
 @dataclasses.dataclass
@@ -108,12 +111,26 @@ def contact_time_estimate(scene, velocity: float) -> float:
     return 2.87 * (m_star**2 / (r_star * e_star**2 * velocity)) ** 0.2
 
 
-def measure_restitution(scene, velocity: float, steps_per_contact: int = STEPS_PER_CONTACT,
-                        info: dict | None = None):
-    """(e, t_c): restitution (differentiable in scene.params) and contact time (s).
+class Collision(NamedTuple):
+    """What ``measure_restitution`` returns: the ``restitution`` e (a jax scalar,
+    differentiable in the scene's params), the ``contact_time`` (s), and the
+    ``simulations`` run, their time step ``dt`` (s) and ``n_steps``."""
 
-    ``scene`` is a ``binary_collision`` scene with approach speed ``velocity`` (m/s).
-    """
+    restitution: jax.Array
+    contact_time: float
+    simulations: int
+    dt: float
+    n_steps: int
+
+
+def measure_restitution(scene, velocity: float,
+                        steps_per_contact: int = STEPS_PER_CONTACT,
+                        dtype=None) -> Collision:
+    """Restitution (differentiable in scene.params) and contact time (s) of a
+    ``binary_collision`` scene with approach speed ``velocity`` (m/s); see
+    ``Collision``. ``dtype``: "float32"/"float64" (default: float64 when
+    jax_enable_x64 is on)."""
+    dtype = working_dtype(dtype)
     t_est = contact_time_estimate(scene, velocity)
     zeta = float(np.asarray(concrete(scene.params["damping"])))
     dt = t_est / steps_per_contact
@@ -125,11 +142,13 @@ def measure_restitution(scene, velocity: float, steps_per_contact: int = STEPS_P
     sims = 0
     for _ in range(6):
         n_steps = round(duration / dt)
-        result = dshaft.run(scene, n_steps=n_steps, dt=dt,
+        # Every step recorded: the end of contact is found between two samples.
+        result = dshaft.run(scene, n_steps=n_steps, dt=dt, sample_every=1,
+                            energy=False, dtype=dtype,
                             receivers={"position": [0, 1], "velocity": [0, 1]})
         sims += 1
         gap = np.asarray(concrete(result.receivers["position"][:, 1, 2]
-                                           - result.receivers["position"][:, 0, 2]))
+                                  - result.receivers["position"][:, 0, 2]))
         gap = gap - 2.0 * radius
         vel = result.receivers["velocity"]
         rel_end = float(concrete(vel[-1, 1, 2] - vel[-1, 0, 2]))
@@ -145,9 +164,7 @@ def measure_restitution(scene, velocity: float, steps_per_contact: int = STEPS_P
     t0, t1, g0, g1 = times[last], times[last + 1], gap[last], gap[last + 1]
     contact_time = float(t0 + (t1 - t0) * (-g0) / (g1 - g0)) if g1 != g0 else float(t1)
     e = (vel[-1, 1, 2] - vel[-1, 0, 2]) / velocity
-    if info is not None:
-        info.update(simulations=sims, dt=dt, n_steps=n_steps)
-    return e, contact_time
+    return Collision(e, contact_time, sims, dt, n_steps)
 
 
 def collision_scene(contact, radius, density, velocity, youngs, poisson, kn):
@@ -165,16 +182,17 @@ def collision_scene(contact, radius, density, velocity, youngs, poisson, kn):
                                    kn=kn)
 
 
-def _log_e_and_grad(scene, log_zeta, velocity, steps):
-    info = {}
+def _log_e_and_grad(scene, log_zeta, velocity, steps, dtype):
+    """(log e, d log e / d log zeta, simulations) at damping ``exp(log_zeta)``."""
 
     def f(u):
-        e, _ = measure_restitution(scene.with_params(damping=jnp.exp(u)), velocity,
-                                   steps, info)
-        return jnp.log(e)
+        out = measure_restitution(scene.with_params(damping=jnp.exp(u)), velocity,
+                                  steps, dtype)
+        return jnp.log(out.restitution), out.simulations
 
-    value, grad = jax.value_and_grad(f)(jnp.asarray(log_zeta))
-    return float(value), float(grad), info["simulations"]
+    (value, sims), grad = jax.value_and_grad(f, has_aux=True)(
+        jnp.asarray(log_zeta, dtype))
+    return float(value), float(grad), int(sims)
 
 
 def fit_restitution(target: float, contact: str = "hertz", radius: float = 0.01,
@@ -182,52 +200,55 @@ def fit_restitution(target: float, contact: str = "hertz", radius: float = 0.01,
                     poisson: float = 0.22, velocity: float = 1.0,
                     kn: float | None = None, tol: float = 1e-4,
                     max_iterations: int = 20, steps_per_contact: int = STEPS_PER_CONTACT,
-                    sweep=(0.25, 0.5, 1.0, 2.0, 4.0), progress: bool = False
-                    ) -> RestitutionFit:
+                    sweep=(0.25, 0.5, 1.0, 2.0, 4.0), progress: bool = False,
+                    dtype=None) -> RestitutionFit:
     """Damping ratio zeta giving restitution ``target`` in (0, 1] at impact speed
     ``velocity`` (m/s), by gradients through simulated collisions.
 
     ``contact`` "hertz" (``youngs`` Pa, ``poisson``) or "linear" (``kn`` N/m).
     ``sweep``: factors of ``velocity`` at which e is reported at the fitted zeta.
+    ``dtype``: "float32"/"float64" (default: float64 when jax_enable_x64 is on).
     """
     checks.restitution(target, "target")
     checks.positive("tol", tol)
     start = time.perf_counter()
+    dtype = working_dtype(dtype)
     scene = collision_scene(contact, radius, density, velocity, youngs, poisson, kn)
     closed = float(damping_ratio_from_restitution(np.float64(target)))
     history, sims, iteration, converged = [], 0, 0, False
     if target == 1.0:
         zeta = 0.0
-        e, t_c = measure_restitution(scene.with_params(damping=0.0), velocity,
-                                     steps_per_contact)
+        e = measure_restitution(scene.with_params(damping=0.0), velocity,
+                                steps_per_contact, dtype).restitution
         sims, converged = 1, True
         history.append({"iteration": 0, "damping": 0.0, "restitution": float(e)})
     else:
-        u = math.log(math.sqrt(5.0 / 6.0) * closed)
-        opt = make_optimizer("gauss-newton", max_log_step=1.0)
-        state = opt.init(jnp.zeros(1))
-        bar = _bar(progress, max_iterations)
+        theta = jnp.asarray([math.log(math.sqrt(5.0 / 6.0) * closed)], dtype)
+        bounds = optim.unbounded(1)
+        opt = optim.make_optimizer("gauss-newton", max_log_step=MAX_LOG_STEP)
+        opt_state = opt.init(theta)
+        bar = optim.progress_bar(progress, max_iterations)
         for iteration in range(1, max_iterations + 1):
             if bar is not None:
                 bar.update(1)
-            log_e, grad, n = _log_e_and_grad(scene, u, velocity, steps_per_contact)
+            log_e, grad, n = _log_e_and_grad(scene, theta[0], velocity,
+                                             steps_per_contact, dtype)
             sims += n
-            e = math.exp(log_e)
-            history.append({"iteration": iteration, "damping": math.exp(u),
-                            "restitution": e})
-            if abs(e / target - 1.0) <= tol:
+            history.append({"iteration": iteration, "damping": math.exp(theta[0]),
+                            "restitution": math.exp(log_e)})
+            residual = jnp.asarray([log_e - math.log(target)], dtype)
+            if optim.converged(residual, tol):
                 converged = True
                 break
-            residual = jnp.asarray([log_e - math.log(target)])
-            upd, state = opt.update(jnp.asarray([grad * float(residual[0])]), state,
-                                    jnp.asarray([u]), jacobian=jnp.asarray([[grad]]),
-                                    residual=residual)
-            u = u + float(upd[0])
+            step = optim.gn_step(opt, opt_state, theta, jnp.asarray([[grad]], dtype),
+                                 residual, bounds)
+            theta, opt_state = step.theta, step.opt_state
         if bar is not None:
             bar.close()
-        zeta = math.exp(u)
+        zeta = math.exp(theta[0])
     fitted = scene.with_params(damping=zeta)
-    e, t_c = measure_restitution(fitted, velocity, steps_per_contact)
+    measured = measure_restitution(fitted, velocity, steps_per_contact, dtype)
+    e, t_c = measured.restitution, measured.contact_time
     sims += 1
     sweep_out = []
     for factor in sweep:
@@ -235,10 +256,10 @@ def fit_restitution(target: float, contact: str = "hertz", radius: float = 0.01,
         # Same config (no recompilation of the step): only the initial state differs.
         vel = np.array([[0.0, 0.0, 0.5 * v], [0.0, 0.0, -0.5 * v]])
         s = fitted.with_state(fitted.state._replace(velocity=vel))
-        e_v, t_v = measure_restitution(s, v, steps_per_contact)
+        at_v = measure_restitution(s, v, steps_per_contact, dtype)
         sims += 1
-        sweep_out.append({"velocity": v, "restitution": float(e_v),
-                          "contact_time": float(t_v)})
+        sweep_out.append({"velocity": v, "restitution": float(at_v.restitution),
+                          "contact_time": float(at_v.contact_time)})
     linear = contact == "linear"
     t_closed = None
     if linear:

@@ -49,23 +49,29 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import warnings
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from dshaft import checks, lattice, scenes
-from dshaft._util import concrete
+from dshaft import params as schema
+from dshaft._util import cast, concrete, working_dtype
 from dshaft.errors import InputError
+from dshaft.mechanics import terms, timestep
+from dshaft.mechanics.simulator import PerformanceWarning, make_simulator
 from dshaft.rollout import rollout
-from dshaft.mechanics.simulator import make_simulator
 
 DEFAULT_WIDTH = 24.0  # pulse width W in units of the spacing d
 N_SAMPLES = 160  # record samples over t_end (40 per pulse duration W / c_nom)
 SAFETY = 0.5  # fraction of the critical time step
-_ORIENTATIONS = ("100", "110", "111")
-_MODES = ("p", "s")
-_KINDS = ("bulk", "bar")
+ORIENTATIONS = ("100", "110", "111")
+MODES = ("p", "s")
+KINDS = ("bulk", "bar")
+# The parameter schema's terms a bonded specimen uses: its values come from the scene.
+LATTICE_TERMS = ("inertia", "bonds")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,9 +123,9 @@ def build_specimen(spacing: float, orientation: str, kind: str, mode: str,
                    shear: bool, rotations: bool, width_d: float = DEFAULT_WIDTH,
                    bar_width: float = 4.0, length_w: float = 6.5) -> Specimen:
     """The specimen of the module docstring (cached per layout)."""
-    checks.choice("orientation", orientation, _ORIENTATIONS)
-    checks.choice("kind", kind, _KINDS)
-    checks.choice("mode", mode, _MODES)
+    checks.choice("orientation", orientation, ORIENTATIONS)
+    checks.choice("kind", kind, KINDS)
+    checks.choice("mode", mode, MODES)
     if kind == "bar" and mode == "s":
         raise InputError("kind='bar' measures the bar (rod) speed: use mode='p'")
     width = float(width_d) * spacing
@@ -215,7 +221,11 @@ def speed_function(spec: Specimen, every: int):
     run covers ``N_SAMPLES * every`` steps, which should reach ``t_end`` (s).
     """
     config = spec.scene.config
-    sim = make_simulator(config, spec.scene.params)
+    with warnings.catch_warnings():
+        # The specimen is calibration's, not the user's: its path (generic with
+        # shear springs) is expected and recorded on ``sim.backend``.
+        warnings.simplefilter("ignore", PerformanceWarning)
+        sim = make_simulator(config, spec.scene.params)
     state0 = spec.scene.state
     idx = np.asarray(spec.layers[0] + spec.layers[1], np.int64)
     n1 = len(spec.layers[0])
@@ -248,45 +258,93 @@ def speed_function(spec: Specimen, every: int):
 
 
 def specimen_params(scene_params: dict, dtype) -> dict:
-    """The specimen's params from a scene's: scalar mass, kn, ks, damping."""
-    out = {}
-    for key in ("mass", "kn", "ks", "damping"):
-        value = scene_params[key]
-        if np.ndim(value) != 0:
-            raise InputError(
-                f"measure_wave_speed needs a uniform lattice: params[{key!r}] has shape "
-                f"{np.shape(value)}; give a scalar"
-            )
-        out[key] = jnp.asarray(value, dtype)
-    for key in ("friction", "eps_max", "gravity", "youngs", "poisson"):
-        out[key] = jnp.asarray(0.0, dtype)
-    out["loads"] = []
+    """The specimen's params, ``dtype`` jax scalars: the scene's values of every
+    parameter of the lattice terms of the schema (``LATTICE_TERMS``: mass and the
+    bond law's kn, ks, damping, ...), which must be scalars, and the schema's
+    defaults for all others (no gravity, no contact law, no loads). A lattice
+    parameter missing from ``scene_params`` takes its default too."""
+    out = cast(terms.scene_params(), dtype)
+    lattice_terms = schema.terms(terms.KIND)
+    for term in LATTICE_TERMS:
+        for p in lattice_terms[term]:
+            if p.name not in scene_params:
+                continue
+            value = scene_params[p.name]
+            if np.ndim(value) != 0:
+                raise InputError(
+                    f"measure_wave_speed needs a uniform lattice: params[{p.name!r}] "
+                    f"has shape {np.shape(value)}; give a scalar")
+            out[p.name] = jnp.asarray(value, dtype)
     return out
 
 
-def _dtype():
-    return jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
-
-
-def run_speed(spec: Specimen, params: dict, c_nom: float, dt: float | None = None):
-    """One measurement: (speed, dt used, every) with the window placed at ``c_nom``."""
-    dtype = _dtype()
+def run_speed(spec: Specimen, params: dict, c_nom: float, dtype,
+              dt: float | None = None):
+    """One measurement in ``dtype``: (speed, dt used, every) with the window placed
+    at ``c_nom`` (m/s); ``params`` as from ``specimen_params``."""
     mass, kn, ks = (float(concrete(params[k])) for k in ("mass", "kn", "ks"))
     dt_max = float(stable_dt(spec, mass, kn, ks if spec.scene.config.shear else 0.0))
     t_end = 4.0 * spec.width / c_nom
     every = steps_per_sample(spec, t_end, dt_max if dt is None else float(dt))
     step = t_end / (N_SAMPLES * every) if dt is None else float(dt)
     if step > dt_max / SAFETY:
-        raise InputError(f"dt={step:.4g} s exceeds the critical step {dt_max / SAFETY:.4g} s")
+        raise InputError(f"dt={step:.4g} s exceeds the critical step "
+                         f"{dt_max / SAFETY:.4g} s")
     fn = speed_function(spec, every)
     c = fn(params, jnp.asarray(step, dtype), jnp.asarray(t_end, dtype))
     return c, step, every
 
 
+class SpeedMeasurement(NamedTuple):
+    """What ``measure_speed`` returns: ``speed`` (m/s, a jax scalar, differentiable
+    in the scene's params), the time step ``dt`` (s) and ``speed_hint`` (m/s) of the
+    last run, and the number of ``simulations`` (1, or 2 when the window was
+    re-placed)."""
+
+    speed: jax.Array
+    dt: float
+    speed_hint: float
+    simulations: int
+
+
+def measure_speed(scene, direction: str = "z", mode: str = "p", kind: str = "bulk",
+                  width: float = DEFAULT_WIDTH, speed_hint: float | None = None,
+                  dt: float | None = None, dtype=None) -> SpeedMeasurement:
+    """``measure_wave_speed`` with the run's details: a ``SpeedMeasurement``
+    (``dt`` and ``speed_hint`` repeat the measurement with a fixed window)."""
+    checks.choice("direction", direction, ("z",) + ORIENTATIONS)
+    checks.choice("mode", mode, MODES)
+    checks.choice("kind", kind, KINDS)
+    checks.positive("width", width)
+    dtype = working_dtype(dtype)
+    config = scene.config
+    if config.lattice_spacing <= 0 or config.n_bonds == 0:
+        raise InputError("measure_wave_speed needs a bonded lattice scene (fcc_block)")
+    orientation = config.orientation if direction == "z" else direction
+    spec = build_specimen(float(config.lattice_spacing), orientation, kind, mode,
+                          bool(config.shear), bool(config.rotations), float(width))
+    params = specimen_params(scene.params, dtype)
+    if speed_hint is None:
+        conc = {k: float(concrete(params[k])) for k in ("mass", "kn", "ks")}
+        speed_hint = nominal_speed(spec, conc["mass"], conc["kn"],
+                                   conc["ks"] if config.shear else 0.0)
+    else:
+        checks.positive("speed_hint", speed_hint, "m/s")
+    c, step, _ = run_speed(spec, params, float(speed_hint), dtype, dt)
+    sims = 1
+    value = float(concrete(c))
+    if not 0.8 <= value / speed_hint <= 1.3:
+        # The window was placed for another speed: once more, centred on this one.
+        speed_hint = value
+        c, step, _ = run_speed(spec, params, float(speed_hint), dtype, dt)
+        sims += 1
+    return SpeedMeasurement(c, float(step), float(speed_hint), sims)
+
+
 def measure_wave_speed(scene, direction: str = "z", mode: str = "p",
                        kind: str = "bulk", width: float = DEFAULT_WIDTH,
                        speed_hint: float | None = None, dt: float | None = None,
-                       info: dict | None = None):
+                       dtype=None) -> jax.Array:
     """Wave speed (m/s) of ``scene``'s lattice, differentiable in ``scene.params``.
 
     scene: a bonded lattice scene (``dshaft.scenes.fcc_block``) with scalar
@@ -300,35 +358,11 @@ def measure_wave_speed(scene, direction: str = "z", mode: str = "p",
     speed_hint: nominal speed for the record window (default: the long-wave
       estimate of ``nominal_speed``); dt: fixed time step (s), default
       ``SAFETY x`` the critical bound with the record length rounded to whole steps.
-    info: a dict to receive ``simulations``, ``dt`` and ``speed_hint``.
+    dtype: "float32"/"float64" (default: float64 when jax_enable_x64 is on).
 
-    See the module docstring for the specimen and the estimator.
+    ``measure_speed`` takes the same arguments and also returns the time step,
+    window and number of simulations. See the module docstring for the specimen
+    and the estimator.
     """
-    checks.choice("direction", direction, ("z",) + _ORIENTATIONS)
-    checks.choice("mode", mode, _MODES)
-    checks.choice("kind", kind, _KINDS)
-    checks.positive("width", width)
-    config = scene.config
-    if config.lattice_spacing <= 0 or config.n_bonds == 0:
-        raise InputError("measure_wave_speed needs a bonded lattice scene (fcc_block)")
-    orientation = config.orientation if direction == "z" else direction
-    spec = build_specimen(float(config.lattice_spacing), orientation, kind, mode,
-                          bool(config.shear), bool(config.rotations), float(width))
-    params = specimen_params(scene.params, _dtype())
-    if speed_hint is None:
-        conc = {k: float(concrete(params[k])) for k in ("mass", "kn", "ks")}
-        speed_hint = nominal_speed(spec, conc["mass"], conc["kn"],
-                                   conc["ks"] if config.shear else 0.0)
-    else:
-        checks.positive("speed_hint", speed_hint, "m/s")
-    c, step, _ = run_speed(spec, params, float(speed_hint), dt)
-    sims = 1
-    value = float(concrete(c))
-    if not 0.8 <= value / speed_hint <= 1.3:
-        # The window was placed for another speed: once more, centred on this one.
-        speed_hint = value
-        c, step, _ = run_speed(spec, params, float(speed_hint), dt)
-        sims += 1
-    if info is not None:
-        info.update(simulations=sims, dt=step, speed_hint=float(speed_hint))
-    return c
+    return measure_speed(scene, direction, mode, kind, width, speed_hint, dt,
+                         dtype).speed

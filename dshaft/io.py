@@ -23,7 +23,6 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from dshaft import params as schema
 from dshaft._util import concrete
 from dshaft._version import __version__
 from dshaft.errors import InputError
@@ -53,18 +52,18 @@ def _jsonable(obj):
     return obj
 
 
-def _write_params(group, params, prefix=""):
+def _write_params(group, params, unit_of, prefix=""):
     for key, value in params.items():
         name = f"{prefix}{key}"
         if isinstance(value, dict):
-            _write_params(group, value, prefix=f"{name}.")
+            _write_params(group, value, unit_of, prefix=f"{name}.")
         elif isinstance(value, (list, tuple)):
             for k, item in enumerate(value):
                 if isinstance(item, dict):
-                    _write_params(group, item, prefix=f"{name}[{k}].")
+                    _write_params(group, item, unit_of, prefix=f"{name}[{k}].")
         elif value is not None and not isinstance(value, str):
             ds = group.create_dataset(name, data=_np(value))
-            ds.attrs["unit"] = schema.unit(key)
+            ds.attrs["unit"] = unit_of(name)
 
 
 def save_result(result, path) -> None:
@@ -93,7 +92,7 @@ def save_result(result, path) -> None:
             value = getattr(result.final, name, None)
             if value is not None:
                 fin.create_dataset(name, data=_np(value)).attrs["unit"] = UNITS.get(name, "")
-        _write_params(f.create_group("params"), result.scene.params)
+        _write_params(f.create_group("params"), result.scene.params, config.param_unit)
         f.attrs["builder"] = config.builder
         f.attrs["builder_args"] = json.dumps(dict(config.builder_args))
         f.attrs["dt"] = float(result.dt)

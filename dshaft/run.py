@@ -11,7 +11,7 @@ from dshaft.mechanics.config import MechConfig
 from dshaft.mechanics.driver import run_mechanics
 from dshaft.result import Result
 from dshaft.scene import Scene
-from dshaft.thermal.network import ThermalConfig
+from dshaft.thermal.config import ThermalConfig
 from dshaft.thermal.run import run_thermal
 
 DRIVERS = {MechConfig: run_mechanics, ThermalConfig: run_thermal}
@@ -26,7 +26,7 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, **kwargs) -> Result:
     Mechanics: ``receivers`` {quantity: node indices} with quantity in position /
     displacement / velocity / acceleration / force (displacement from the
     reference lattice keeps full precision in float32, absolute position does
-    not); ``sample_every`` in steps, or None (the default) for at most 1000
+    not); ``sample_every`` in steps, or None (the default) for at most 100
     evenly spaced samples; ``energy`` True (every term, the default), False, or a
     list of terms (kinetic, rotational, elastic, gravitational, dissipated,
     external, total): terms not asked for are not computed; ``kernel`` "auto",

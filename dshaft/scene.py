@@ -22,6 +22,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from dshaft import params as schema
 from dshaft.errors import InputError
 
 
@@ -64,6 +65,11 @@ class StaticArrays:
 
     def __eq__(self, other):
         return type(self) is type(other) and self._content_key() == other._content_key()
+
+    def param_unit(self, name: str) -> str:
+        """The SI unit of the parameter stored under ``name`` (a dotted path such as
+        ``"mix.alpha_u"`` names its last part), from the parameter schema."""
+        return schema.unit(name.rsplit(".", 1)[-1])
 
     def for_params(self, names) -> "StaticArrays":
         """The config to use once the parameters ``names`` are set (a parameter may

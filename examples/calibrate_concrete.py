@@ -6,9 +6,10 @@ fit in a calibration database and plots the loss history and the speeds against
 iteration.
 
     python examples/calibrate_concrete.py [--db cal.sqlite] [--out calibration.png]
-        [--width 24]
+        [--width 24] [--float32]
 
 Without ``--db`` the fits go to the default database in the user's data directory.
+The fits run in float64 (``--float32``: in float32).
 """
 
 from __future__ import annotations
@@ -16,8 +17,6 @@ from __future__ import annotations
 import argparse
 
 import jax
-
-jax.config.update("jax_enable_x64", True)
 
 from calibration import CalibrationDB, fit_wave_speeds, targets_from_material
 
@@ -34,7 +33,11 @@ def main() -> None:
     parser.add_argument("--db", help="calibration database (default: user data dir)")
     parser.add_argument("--out", default="calibration.png", help="figure path")
     parser.add_argument("--width", type=float, default=24.0, help="pulse width / d")
+    parser.add_argument("--float32", action="store_true", help="fit in float32")
     args = parser.parse_args()
+    dtype = "float32" if args.float32 else "float64"
+    if dtype == "float64":  # the process's switch, set once by the script's entry
+        jax.config.update("jax_enable_x64", True)
     db = CalibrationDB(args.db)
     fits = {}
     for name, (youngs, poisson, density) in MATERIALS.items():
@@ -43,7 +46,7 @@ def main() -> None:
             fit = fit_wave_speeds(target_cp=t.cp, target_cs=t.cs, spacing=spacing,
                                   density=density, orientation="111", kind="bulk",
                                   rotations=True, tol=1e-3, width=args.width,
-                                  progress=True)
+                                  progress=True, dtype=dtype)
             db.put(fit, material=name, notes="examples/calibrate_concrete.py")
             fits[(name, spacing)] = fit
             print(f"{name:11s} d = {spacing:.3f} m: kn = {fit.kn:.4g} N/m, "

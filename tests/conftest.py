@@ -23,7 +23,7 @@ def sphere_scene():
 
 
 def _spheres(reference, velocity=None, *, radius, contact="hertz", friction=None,
-                 fixed=None, bonds=(), capacity=0, **values):
+             fixed=None, bonds=(), capacity=0, **values):
     """Free-form spheres built straight from ``MechConfig`` (no builder), for tests of
     the contact laws and the unbonded driver on arrangements no builder makes.
 

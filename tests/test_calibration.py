@@ -1,4 +1,5 @@
-"""Tests of calibration/: wave-speed estimator, fits, restitution, CLI, validation.
+"""Tests of calibration/: the fit step (optim), wave-speed estimator, single and
+batched fits, restitution, CLI and registration.
 
 Small specimens (pulse widths 8-24 d) keep the module fast; tolerances leave room
 for the estimator's dispersion bias, about <(k h)^2>/8 (wave_speed docstring).
@@ -17,10 +18,14 @@ from calibration import (
     fit_wave_speeds,
     fit_wave_speeds_batch,
     measure_wave_speed,
+    optim,
     targets_from_material,
 )
+from calibration import wave_speed as ws
+from dshaft import params as schema
 from dshaft import scenes
 from dshaft.errors import InputError
+from dshaft.mechanics import terms
 
 warnings.filterwarnings("ignore", category=FutureWarning)
 
@@ -69,6 +74,56 @@ def test_bad_fit_inputs_raise():
         fit_restitution(1.2, contact="linear", kn=1e5)
 
 
+def test_gn_step_solves_a_linear_least_squares_problem():
+    jac = jnp.array([[2.0, 1.0], [1.0, 3.0], [0.5, -1.0]])
+    x_true = jnp.array([0.3, -0.2])
+    theta = jnp.zeros(2)
+    opt = optim.make_optimizer("gauss-newton")
+    step = optim.gn_step(opt, opt.init(theta), theta, jac, jac @ (theta - x_true),
+                         optim.unbounded(2))
+    np.testing.assert_allclose(step.theta, x_true, rtol=1e-6)
+    assert not np.any(step.pinned)
+
+
+def test_gn_step_trust_region_and_bounds():
+    opt = optim.make_optimizer("gauss-newton", max_log_step=0.5)
+    bounds = optim.stiffness_bounds(True)
+    low = optim.LOG_RATIO_BOUNDS[0]
+    jac = jnp.eye(2)
+    # Far from the solution: each coordinate moves by the trust region only.
+    theta = jnp.array([0.0, 0.0])
+    step = optim.gn_step(opt, opt.init(theta), theta, jac, jnp.array([-3.0, 3.0]),
+                         bounds)
+    np.testing.assert_allclose(step.theta, [0.5, -0.5])
+    # On the lower ratio bound with the solution outside: frozen there, flagged.
+    theta = jnp.array([0.0, low])
+    step = optim.gn_step(opt, opt.init(theta), theta, jac, jnp.array([0.1, 1.0]),
+                         bounds)
+    assert list(np.asarray(step.pinned)) == [0, -1]
+    np.testing.assert_allclose(step.theta, [-0.1, low])
+    # On the bound with the solution inside: it leaves the bound.
+    step = optim.gn_step(opt, opt.init(theta), theta, jac, jnp.array([0.1, -0.2]),
+                         bounds)
+    assert not np.any(step.pinned) and float(step.theta[1]) == pytest.approx(low + 0.2)
+
+
+def test_convergence_is_the_relative_speed_error():
+    r = jnp.log(jnp.array([1.0009, 0.9991]))
+    assert bool(optim.converged(r, 1e-3)) and not bool(optim.converged(r, 8e-4))
+    np.testing.assert_allclose(optim.relative_error(r), [9e-4, 9e-4], rtol=1e-9)
+
+
+def test_specimen_params_follow_the_schema():
+    scene = block("111", 0.4 * KN, True)
+    params = ws.specimen_params(scene.params, jnp.float32)
+    assert set(params) == set(schema.schema(terms.KIND)) | {"loads"}
+    assert params["loads"] == []
+    assert float(params["kn"]) == KN and params["kn"].dtype == jnp.float32
+    assert float(params["gravity"]) == 0.0  # not a lattice parameter: the default
+    with pytest.raises(InputError, match="uniform lattice"):
+        ws.specimen_params({**scene.params, "kn": np.full(3, KN)}, jnp.float64)
+
+
 @pytest.mark.parametrize("orientation", ["100", "110", "111"])
 @pytest.mark.parametrize("ks, rotations", [(0.0, False), (0.4 * KN, True)])
 def test_p_wave_speed_matches_lattice_formula(orientation, ks, rotations):
@@ -77,9 +132,10 @@ def test_p_wave_speed_matches_lattice_formula(orientation, ks, rotations):
     assert c == pytest.approx(p_formula(orientation, KN, ks), rel=5e-3)
 
 
-def test_direction_selects_crystal_axis():
-    c = float(measure_wave_speed(block("100"), direction="110"))
-    assert c == pytest.approx(p_formula("110", KN, 0.0), rel=5e-3)
+def test_direction_selects_crystal_axis(precision):
+    c = measure_wave_speed(block("100"), direction="110", dtype=precision)
+    assert c.dtype == np.dtype(precision)
+    assert float(c) == pytest.approx(p_formula("110", KN, 0.0), rel=5e-3)
 
 
 def test_s_wave_speed_100_without_rotations():
@@ -90,9 +146,9 @@ def test_s_wave_speed_100_without_rotations():
 
 def test_gradient_matches_central_differences():
     scene = block("111", 0.4 * KN, True)
-    info = {}
-    measure_wave_speed(scene, width=8.0, info=info)
-    fixed = {"width": 8.0, "dt": info["dt"], "speed_hint": info["speed_hint"]}
+    first = ws.measure_speed(scene, width=8.0)
+    assert first.simulations in (1, 2) and first.dt > 0
+    fixed = {"width": 8.0, "dt": first.dt, "speed_hint": first.speed_hint}
 
     def speed(log_k):
         s = scene.with_params(kn=jnp.exp(log_k[0]), ks=jnp.exp(log_k[1]))
@@ -137,15 +193,51 @@ def test_fit_along_100_is_infeasible_for_concrete():
     assert fit.cs / fit.cp == pytest.approx(1 / math.sqrt(2), rel=5e-3)
 
 
-def test_batch_fit_in_one_call():
-    mats = [targets_from_material(30e9, 0.2, 2400.0),
-            targets_from_material(80e6, 0.3, 2000.0)]
-    batch = fit_wave_speeds_batch([m.cp for m in mats], [m.cs for m in mats],
-                                  [m.density for m in mats], orientation="111",
-                                  rotations=False, iterations=5, width=8.0)
-    assert len(batch.fits) == 2 and batch.throughput > 0
-    for fit in batch.fits:
+BATCH_MATERIALS = [targets_from_material(30e9, 0.2, 2400.0),
+                   targets_from_material(80e6, 0.3, 2000.0)]  # concrete, dense sand
+
+
+@pytest.fixture(scope="module")
+def batch():
+    mats = BATCH_MATERIALS
+    return fit_wave_speeds_batch([m.cp for m in mats], [m.cs for m in mats],
+                                 [m.density for m in mats], orientation="111",
+                                 rotations=False, iterations=5, width=8.0)
+
+
+def test_batch_fit_in_one_call(batch):
+    assert len(batch.fits) == 2 and batch.simulations == 2 * 2 * 5
+    for fit, target in zip(batch.fits, BATCH_MATERIALS):
+        assert fit.converged and fit.feasible and fit.reason == ""
         assert fit.rel_error_cp <= 1e-3 and fit.rel_error_cs <= 1e-3
+        assert fit.density == target.density
+        # The reported fit is the first iterate within tol; later ones stand still.
+        assert fit.history[fit.iterations - 1]["max_rel_error"] <= 1e-3
+        assert all(h["max_rel_error"] > 1e-3 for h in fit.history[:fit.iterations - 1])
+        assert fit.history[-1]["kn"] == fit.kn and fit.history[-1]["ks"] == fit.ks
+
+
+def test_single_and_batched_fits_take_the_same_steps(batch):
+    """Same start, step, trust region, bounds and tolerance: the single fit goes
+    where the batched one goes; they differ only in each simulation's time step
+    (about 1e-3 in the measured speeds). The sand's first ks/kn step is longer
+    than 1 in log space, so another trust region (the batch used to clip at 1)
+    would put the second iterate's ks 40 % away."""
+    t = BATCH_MATERIALS[1]
+    single = fit_wave_speeds(t.cp, t.cs, spacing=D, density=t.density,
+                             orientation="111", rotations=False, width=8.0)
+    member = batch.fits[1]
+    start, second = member.history[0], member.history[1]
+    assert single.history[0]["kn"] == pytest.approx(start["kn"], rel=1e-12)
+    assert single.history[0]["ks"] == pytest.approx(start["ks"], rel=1e-12)
+    ratio_step = math.log(second["ks"] / second["kn"] / (start["ks"] / start["kn"]))
+    assert 1.0 < abs(ratio_step) < optim.MAX_LOG_STEP
+    assert single.history[1]["kn"] == pytest.approx(second["kn"], rel=5e-3)
+    assert single.history[1]["ks"] == pytest.approx(second["ks"], rel=5e-3)
+    assert single.converged and member.converged
+    assert abs(single.iterations - member.iterations) <= 1
+    assert single.kn == pytest.approx(member.kn, rel=5e-3)
+    assert single.ks == pytest.approx(member.ks, rel=3e-2)
 
 
 def test_restitution_linear_matches_closed_form():
@@ -195,10 +287,25 @@ def test_cli_list_json(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out) == []
 
 
+def test_command_and_bench_section_are_registered():
+    import importlib.metadata
+
+    from calibration import bench, cli
+
+    commands = {ep.name: ep for ep in importlib.metadata.entry_points(
+        group="dshaft.commands")}
+    assert commands["calibrate"].load() is cli.COMMAND
+    assert cli.COMMAND.name == "calibrate" and cli.COMMAND.main is cli.main
+    sections = [s for ep in importlib.metadata.entry_points(group="dshaft.bench")
+                for s in ep.load()]
+    assert bench.SECTIONS[0] in sections
+    assert bench.SECTIONS[0].run is bench.calibration_benchmarks
+
+
 def test_validation_producers_have_the_issue_names():
     from calibration.validation import PRODUCERS
 
-    names = [n for p in PRODUCERS for n in p.case_names]
+    names = [n for p in PRODUCERS for n in p.names]
     assert "calibration_p_wave" in names and "calibration_restitution_linear" in names
 
 
@@ -206,5 +313,5 @@ def test_validation_producers_have_the_issue_names():
 def test_independent_time_of_flight_check():
     from calibration.validation import independent_case
 
-    cases = independent_case(fast=False)
-    assert all(c["passed"] for c in cases), cases
+    cases = independent_case(fast=False, plots=None, dtype="float64")
+    assert len(cases) == 3 and all(c.passed for c in cases), cases

@@ -219,9 +219,22 @@ def test_run_compiles_once_for_new_parameter_values():
 
 def test_default_sampling_is_bounded_and_energy_only_when_asked():
     scene = dshaft.scenes.ball_chain(n_balls=16)
-    r = dshaft.run(scene, n_steps=5000, dt=1e-3, receivers={"velocity": [3]})
-    assert len(r.times) == 1 + driver.DEFAULT_SAMPLES
-    assert float(r.times[-1]) == pytest.approx(5.0)
+    r = dshaft.run(scene, n_steps=1000, dt=1e-3, receivers={"velocity": [3]})
+    assert driver.DEFAULT_SAMPLES == 100 and len(r.times) == 1 + 100
+    assert float(r.times[-1]) == pytest.approx(1.0)
+    every = dshaft.run(scene, n_steps=1000, dt=1e-3, receivers={"velocity": [3]},
+                       sample_every=1)
+    np.testing.assert_allclose(r.receivers["velocity"], every.receivers["velocity"][::10],
+                               rtol=1e-12, atol=1e-15)
+    # Steps the samples do not divide: the run still ends at its last step.
+    odd = dshaft.run(scene, n_steps=995, dt=1e-3, receivers={"velocity": [3]})
+    assert len(odd.times) == 1 + 99 + 1 and odd.summary["n_steps"] == 995
+    assert float(odd.times[-2]) == pytest.approx(0.990) and float(
+        odd.times[-1]) == pytest.approx(0.995)
+    np.testing.assert_allclose(odd.receivers["velocity"][:-1],
+                               every.receivers["velocity"][:991:10], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(odd.receivers["velocity"][-1],
+                               every.receivers["velocity"][995], rtol=1e-12, atol=1e-15)
     few = dshaft.run(scene, n_steps=30, dt=1e-3)
     assert len(few.times) == 31  # short runs still record every step
     only = dshaft.run(scene, n_steps=30, dt=1e-3, energy=["kinetic"])

@@ -1,4 +1,7 @@
-"""FCC lattice generation: coordination, bond vectors, node volume, periodicity."""
+"""The FCC lattice (``dshaft.lattice``): neighbour vectors and orientations,
+coordination, bond vectors, node volume, periodicity, subsets, bad input."""
+
+import itertools
 
 import numpy as np
 import pytest
@@ -7,7 +10,26 @@ from dshaft import lattice
 from dshaft.errors import InputError
 
 
-@pytest.mark.parametrize("orientation", ["100", "111"])
+def test_neighbour_vectors_and_rotations():
+    # The 12 FCC neighbours: every permutation of (+-1, +-1, 0) in half-cell units,
+    # HALF_VECTORS one of each +/- pair.
+    expected = {p for p in itertools.permutations((1, 1, 0))}
+    expected = {tuple(s * v for s, v in zip(signs, p))
+                for p in expected for signs in itertools.product((1, -1), repeat=3)}
+    assert {tuple(v) for v in lattice.NEIGHBOUR_VECTORS} == expected
+    assert len(lattice.HALF_VECTORS) == 6
+    assert not {tuple(v) for v in lattice.HALF_VECTORS} & {
+        tuple(-v) for v in lattice.HALF_VECTORS}
+    # Each orientation is a proper rotation taking its crystal axis to z.
+    axes = {"100": [0, 0, 1], "111": [1, 1, 1], "110": [1, 1, 0]}
+    for name, rot in lattice.ROTATIONS.items():
+        assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-15)
+        assert np.linalg.det(rot) == pytest.approx(1.0)
+        axis = np.asarray(axes[name], float)
+        assert np.allclose(rot @ axis / np.linalg.norm(axis), [0, 0, 1], atol=1e-15)
+
+
+@pytest.mark.parametrize("orientation", ["100", "110", "111"])
 def test_bonds_have_spacing_length_and_match_positions(orientation):
     lat = lattice.fcc_box((3, 3, 3), 0.1, orientation)
     assert np.allclose(np.linalg.norm(lat.bond_vector, axis=1), 0.1)
@@ -19,7 +41,8 @@ def test_bonds_have_spacing_length_and_match_positions(orientation):
     assert len(pairs) == lat.n_bonds
 
 
-@pytest.mark.parametrize("orientation,cells", [("100", (3, 3, 3)), ("111", (3, 3, 6))])
+@pytest.mark.parametrize("orientation,cells",
+                         [("100", (3, 3, 3)), ("110", (3, 3, 3)), ("111", (3, 3, 6))])
 def test_fully_periodic_lattice_has_twelve_neighbours(orientation, cells):
     lat = lattice.fcc_box(cells, 0.05, orientation, (True, True, True))
     assert np.all(lat.coordination() == 12)
@@ -40,10 +63,14 @@ def test_cubic_block_node_count_and_volume():
     assert lat.n_nodes * lat.node_volume == pytest.approx(np.prod(lat.box))
 
 
-def test_111_orientation_puts_cube_diagonal_along_z():
-    lat = lattice.fcc_box((2, 2, 3), 1.0, "111")
+@pytest.mark.parametrize("orientation,layer", [
+    ("100", 1 / np.sqrt(2)), ("110", 0.5), ("111", np.sqrt(2.0 / 3.0))])
+def test_layer_spacing_along_z_follows_the_orientation(orientation, layer):
+    # Atomic planes normal to z: d_hkl of FCC with a = sqrt(2) d, d = 1 here.
+    lat = lattice.fcc_box((2, 2, 3), 1.0, orientation)
     z_layers = np.unique(np.round(lat.position[:, 2], 9))
-    assert np.allclose(np.diff(z_layers), np.sqrt(2.0 / 3.0))
+    assert len(z_layers) >= 3
+    assert np.allclose(np.diff(z_layers), layer)
 
 
 def test_subset_reindexes_bonds():

@@ -1,8 +1,11 @@
 """The parameter schema: one declaration per law or term, read by every consumer."""
 
+import numpy as np
 import pytest
 
+import dshaft
 from dshaft import params
+from dshaft.errors import InputError
 from dshaft.contacts import LAWS, bonds
 from dshaft.mechanics import terms
 from dshaft.params import Param
@@ -42,3 +45,13 @@ def test_shape_rules_come_from_the_schema():
     assert not terms.shape_allowed("kn", (4,), 4, 7)
     assert terms.shape_allowed("mass", (4,), 4, 7)
     assert not terms.shape_allowed("gravity", (4,), 4, 7)
+
+
+def test_a_run_refuses_a_parameter_shape_the_schema_does_not_allow():
+    scene = dshaft.scenes.ball_chain(n_balls=5)
+    with pytest.raises(InputError, match=r"params\['gravity'\] has shape \(5,\)"):
+        dshaft.run(scene.with_params(gravity=np.ones(5)), n_steps=2)
+    with pytest.raises(InputError, match=r"\(4,\) per bond"):
+        dshaft.run(scene.with_params(kn=np.ones(3)), n_steps=2)
+    ok = dshaft.run(scene.with_params(kn=np.full(4, 4000.0)), n_steps=2)
+    assert ok.summary["backend"] == "generic/flat"

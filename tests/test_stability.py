@@ -1,20 +1,16 @@
-"""Numerical stability under stress: time-step limits, stiffness contrast, long runs,
-the NaN guard, float32 against float64, and property-based input handling."""
+"""Numerical stability under stress (``dshaft.mechanics.timestep`` and the run's
+guards): energy bounded up to the critical step (a larger one is refused: see
+test_timestep.py), the automatic step on every builder, stiffness contrast, a
+million steps, the NaN guard, and float32 against float64."""
 
-import math
-
-import jax
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 import dshaft
-from dshaft import scenes, timestep
-from dshaft.errors import InputError, SimulationError, StabilityError
-from dshaft.io import scene_from_dict
-
-MECH_BUILDERS = ("ball_stack", "ball_chain", "fcc_block", "binary_collision")
+from dshaft import scenes
+from dshaft.errors import SimulationError
+from dshaft.mechanics import timestep
+from dshaft.mechanics.driver import DEFAULT_SAFETY
 
 
 def _kicked_block(**kwargs):
@@ -48,32 +44,25 @@ def test_energy_bounded_up_to_099_of_critical(which, safety):
     assert second < 1.5
 
 
-def test_larger_dt_is_refused_naming_the_limit():
-    scene = scenes.ball_chain(20)
-    h = timestep.critical_time_step(scene.config, scene.params)
-    with pytest.raises(StabilityError) as info:
-        dshaft.run(scene, n_steps=10, dt=1.01 * h)
-    assert f"{h:.6g}" in str(info.value)
-    assert "critical" in str(info.value)
-
-
 def _builder_scenes():
-    yield scenes.ball_stack()
-    yield scenes.ball_chain(30)
-    yield _kicked_block(restitution=0.8)
-    yield _kicked_block(ks=3e6, restitution=0.8)
-    yield scenes.fcc_block(cells=(2, 2, 3), orientation="111", kn=1e7, gravity=9.81)
-    yield scenes.binary_collision()
-    yield scenes.binary_collision(contact="linear", kn=1e5, restitution=0.5)
-    yield scenes.with_load(scenes.fcc_block(cells=(2, 2, 2), kn=1e7), "half_sine",
-                           "top", amplitude=10.0, duration=1e-4)
+    yield "stack", scenes.ball_stack()
+    yield "chain", scenes.ball_chain(30)
+    yield "block", _kicked_block(restitution=0.8)
+    yield "block_shear", _kicked_block(ks=3e6, restitution=0.8)
+    yield "block_111_gravity", scenes.fcc_block(cells=(2, 2, 3), orientation="111",
+                                                kn=1e7, gravity=9.81)
+    yield "hertz", scenes.binary_collision()
+    yield "linear", scenes.binary_collision(contact="linear", kn=1e5, restitution=0.5)
+    yield "block_half_sine", scenes.with_load(
+        scenes.fcc_block(cells=(2, 2, 2), kn=1e7), "half_sine", "top", amplitude=10.0,
+        duration=1e-4)
 
 
-@pytest.mark.parametrize("scene", list(_builder_scenes()),
-                         ids=lambda s: s.config.builder)
+@pytest.mark.parametrize("scene", [pytest.param(s, id=name)
+                                   for name, s in _builder_scenes()])
 def test_automatic_dt_is_stable_on_every_builder(scene):
     result = dshaft.run(scene, n_steps=1500, sample_every=15)
-    assert result.dt <= dshaft.simulate.DEFAULT_SAFETY * result.critical_dt * (1 + 1e-9)
+    assert result.dt <= DEFAULT_SAFETY * result.critical_dt * (1 + 1e-9)
     assert np.all(np.isfinite(np.asarray(result.final.position)))
     first, second = _energy_error(result)
     assert max(first, second) < 0.2
@@ -124,18 +113,15 @@ def test_nan_guard_names_step_particle_quantity_and_keeps_samples(tmp_path):
     assert out.exists()
 
 
-def _chain_arrival(dtype_name):
-    jax.config.update("jax_enable_x64", dtype_name == "float64")
-    try:
-        scene = scenes.ball_chain(100, restitution=1.0)
-        result = dshaft.run(scene, duration=25.0, receivers={"velocity": [5]},
-                            sample_every=1)
-        t = np.asarray(result.times, float)
-        v = np.abs(np.asarray(result.receivers["velocity"], float)[:, 0, 2])
-        k = int(np.nonzero(v >= 0.01)[0][0])
-        return t[k - 1] + (t[k] - t[k - 1]) * (0.01 - v[k - 1]) / (v[k] - v[k - 1])
-    finally:
-        jax.config.update("jax_enable_x64", True)
+def _chain_arrival(dtype):
+    """Time at which ball 5 of a 100-ball chain first moves at 1 % of the impulse."""
+    scene = scenes.ball_chain(100, restitution=1.0)
+    result = dshaft.run(scene, duration=25.0, receivers={"velocity": [5]},
+                        sample_every=1, dtype=dtype)
+    t = np.asarray(result.times, float)
+    v = np.abs(np.asarray(result.receivers["velocity"], float)[:, 0, 2])
+    k = int(np.nonzero(v >= 0.01)[0][0])
+    return t[k - 1] + (t[k] - t[k - 1]) * (0.01 - v[k - 1]) / (v[k] - v[k - 1])
 
 
 def test_float32_matches_float64_on_the_chain_arrival():
@@ -148,145 +134,12 @@ def test_float32_matches_float64_on_the_chain_arrival():
 def test_float32_matches_float64_on_block_energy():
     scene = _kicked_block(restitution=0.5)
     runs = {}
-    for name in ("float64", "float32"):
-        jax.config.update("jax_enable_x64", name == "float64")
-        try:
-            r = dshaft.run(scene, n_steps=400, sample_every=40)
-            runs[name] = (np.asarray(r.final.position, float),
-                          np.asarray(r.energy["kinetic"], float))
-        finally:
-            jax.config.update("jax_enable_x64", True)
+    for dtype in ("float64", "float32"):
+        r = dshaft.run(scene, n_steps=400, sample_every=40, dtype=dtype)
+        assert r.final.position.dtype == np.dtype(dtype)
+        runs[dtype] = (np.asarray(r.final.position, float),
+                       np.asarray(r.energy["kinetic"], float))
     # Positions: float32 resolution of the reference coordinates (~0.2 m) is 1e-8 m.
     np.testing.assert_allclose(runs["float32"][0], runs["float64"][0], atol=1e-6)
     np.testing.assert_allclose(runs["float32"][1], runs["float64"][1], rtol=1e-3,
                                atol=1e-3 * runs["float64"][1].max())
-
-
-# --- property-based input handling -----------------------------------------------
-
-PROPS = settings(max_examples=8, deadline=None,
-                 suppress_health_check=[HealthCheck.too_slow])
-JUNK = st.one_of(
-    st.sampled_from([-1.0, 0.0, math.nan, math.inf, -math.inf, "abc", None, [1, 2],
-                     {"a": 1}, -1e300, ()]),
-    st.floats(max_value=-1e-9, allow_nan=False),
-)
-
-
-def _valid_chain():
-    return st.builds(
-        scenes.ball_chain, n_balls=st.sampled_from([2, 5]),
-        spacing=st.floats(0.05, 2.0), mass=st.floats(0.1, 10.0),
-        kn=st.floats(10.0, 1e6), restitution=st.floats(0.05, 1.0),
-        impulse_velocity=st.floats(-3.0, 3.0))
-
-
-def _valid_block():
-    return st.builds(
-        scenes.fcc_block, cells=st.sampled_from([(1, 1, 1), (2, 1, 2)]),
-        spacing=st.floats(0.01, 0.5), density=st.floats(100.0, 1e4),
-        kn=st.floats(1e3, 1e9), restitution=st.floats(0.05, 1.0),
-        gravity=st.sampled_from([0.0, 9.81]), fixed=st.sampled_from(["bottom", "none"]))
-
-
-def _valid_other():
-    return st.one_of(
-        st.builds(scenes.ball_stack, n_balls=st.sampled_from([2, 4]),
-                  diameter=st.floats(0.1, 2.0), mass=st.floats(0.1, 10.0),
-                  kn=st.floats(100.0, 1e5), restitution=st.floats(0.05, 1.0)),
-        st.builds(scenes.binary_collision, radius=st.floats(1e-3, 0.1),
-                  velocity=st.floats(0.01, 5.0), restitution=st.floats(0.05, 1.0)),
-    )
-
-
-@PROPS
-@given(st.one_of(_valid_chain(), _valid_block(), _valid_other()))
-def test_random_valid_scenes_run(scene):
-    result = dshaft.run(scene, n_steps=20)
-    assert np.all(np.isfinite(np.asarray(result.final.position)))
-    assert np.all(np.isfinite(np.asarray(result.energy["total"])))
-
-
-VALID_ARGS = {
-    "ball_stack": dict(n_balls=3, diameter=1.0, mass=1.0, kn=1e3, restitution=0.5,
-                       gravity=9.81),
-    "ball_chain": dict(n_balls=3, spacing=1.0, mass=1.0, kn=1e3, restitution=0.5,
-                       impulse_velocity=1.0),
-    "fcc_block": dict(cells=(1, 1, 1), spacing=0.1, density=1000.0, kn=1e6, ks=0.0,
-                      restitution=1.0, gravity=0.0, fixed="bottom", orientation="100"),
-    "binary_collision": dict(radius=0.01, density=2500.0, velocity=1.0,
-                             contact="hertz", youngs=7e10, poisson=0.2,
-                             restitution=1.0),
-}
-
-
-@PROPS
-@given(builder=st.sampled_from(MECH_BUILDERS), data=st.data())
-def test_random_invalid_builder_arguments_raise_input_error(builder, data):
-    args = dict(VALID_ARGS[builder])
-    key = data.draw(st.sampled_from(sorted(args)))
-    value = data.draw(JUNK)
-    args[key] = value
-    try:
-        getattr(scenes, builder)(**args)
-    except InputError:
-        return
-    # Some junk is valid for some keys (0 gravity, 0 ks, negative impulse): then
-    # the scene must be usable.
-    scene = getattr(scenes, builder)(**args)
-    try:
-        dshaft.run(scene, n_steps=2)
-    except SimulationError:  # e.g. an impulse of 1e300 m/s: a documented refusal
-        pass
-
-
-def _toml_value():
-    return st.one_of(
-        st.integers(-5, 5), st.floats(allow_nan=True, allow_infinity=True),
-        st.text(max_size=6), st.booleans(),
-        st.lists(st.integers(-2, 4), max_size=4),
-        st.dictionaries(st.text(max_size=3), st.integers(), max_size=2),
-    )
-
-
-def _toml_doc():
-    keys = sorted({k for args in VALID_ARGS.values() for k in args}) + ["bogus"]
-    scene = st.fixed_dictionaries(
-        {"builder": st.sampled_from(list(MECH_BUILDERS) + ["ball_chian", "", "run"])},
-        optional={k: _toml_value() for k in keys},
-    )
-    run = st.fixed_dictionaries({}, optional={
-        "n_steps": st.sampled_from([1, 3, 0, -2, 2.5, "x"]),
-        "dt": st.sampled_from([1e-9, -1.0, 0.0, "x", 1e9]),
-        "sample_every": st.sampled_from([1, 0, "x"]),
-        "safety": st.sampled_from([0.5, 0.9]),
-        "nonsense": st.integers(),
-    })
-    return st.one_of(
-        st.fixed_dictionaries({"scene": scene}, optional={"run": run}),
-        st.dictionaries(st.text(max_size=5), _toml_value(), max_size=3),
-    )
-
-
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_toml_doc())
-def test_random_toml_documents_parse_or_raise_input_error(doc):
-    try:
-        scene, run = scene_from_dict(doc)
-    except InputError:
-        return
-    if scene.n_particles > 64:
-        return  # a valid but large random scene: parsing is what is tested here
-    run.setdefault("n_steps", 2) if "duration" not in run else None
-    try:
-        dshaft.run(scene, **run)
-    except InputError:
-        pass
-
-
-def test_toml_valid_document_runs():
-    doc = {"scene": {"builder": "ball_chain", "n_balls": 4, "restitution": 0.5},
-           "run": {"n_steps": 5}}
-    scene, run = scene_from_dict(doc)
-    result = dshaft.run(scene, **run)
-    assert result.summary["n_steps"] == 5

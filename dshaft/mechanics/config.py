@@ -93,6 +93,17 @@ class MechConfig(StaticArrays):
     def n_particles(self) -> int:
         return int(self.reference.shape[0])
 
+    def param_unit(self, name: str) -> str:
+        """The SI unit of a stored parameter; a load's amplitude is a force per node
+        (N) or, for a prescribed velocity, m/s, and its duration s."""
+        head, _, field = name.rpartition(".")
+        if head.startswith("loads[") and head.endswith("]"):
+            if field == "duration":
+                return "s"
+            kind = self.loads[int(head[len("loads["):-1])].kind
+            return "m/s" if kind == "velocity" else "N"
+        return super().param_unit(name)
+
     def for_params(self, names) -> "MechConfig":
         """Setting a parameter whose schema entry ``enables`` a flag switches it on
         (``damping`` on an undamped scene compiles the dashpots in)."""

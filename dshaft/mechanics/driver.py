@@ -28,6 +28,7 @@ from dshaft.mechanics import energy, timestep
 from dshaft.mechanics import loads as ld
 from dshaft.mechanics.config import MechState, position
 from dshaft.mechanics.simulator import Simulator, make_simulator
+from dshaft.mechanics.terms import check_shapes
 from dshaft.result import FinalState, HostLoop, Result
 from dshaft.rollout import compiled_rollout
 from dshaft.scene import Scene
@@ -36,7 +37,7 @@ from dshaft.scene import Scene
 # ``dshaft bench`` (run time against error), see README.
 DEFAULT_SAFETY = 0.1
 # With ``sample_every=None`` a run records at most this many samples.
-DEFAULT_SAMPLES = 1000
+DEFAULT_SAMPLES = 100
 RECEIVER_QUANTITIES = ("position", "displacement", "velocity", "acceleration", "force")
 RUN_ARGUMENTS = ("duration", "n_steps", "dt", "receivers", "sample_every", "energy",
                  "output", "progress", "safety", "dtype", "kernel")
@@ -96,8 +97,13 @@ def _energy_terms(requested) -> tuple:
     return tuple(t for t in energy.TERMS if t in terms)
 
 
-def _steps(duration, n_steps, dt, sample_every) -> tuple[int, int]:
-    """(n_samples, steps per sample)."""
+def _plan(duration, n_steps, dt, sample_every) -> list[tuple[int, int]]:
+    """The blocks a run records: [(n_samples, steps per sample), ...].
+
+    With ``sample_every=None`` the run takes exactly its steps: at most
+    ``DEFAULT_SAMPLES`` evenly spaced samples, and one more at the last step when
+    they do not divide the run. A given ``sample_every`` rounds the run up to whole
+    samples (as it always has)."""
     if (duration is None) == (n_steps is None):
         raise InputError("give exactly one of duration (seconds) or n_steps")
     if duration is not None:
@@ -107,13 +113,15 @@ def _steps(duration, n_steps, dt, sample_every) -> tuple[int, int]:
         raise InputError(f"n_steps={n_steps!r} must be a positive integer")
     n_steps = int(n_steps)
     if sample_every is None:
-        sample_every = max(1, math.ceil(n_steps / DEFAULT_SAMPLES))
-    elif int(sample_every) != sample_every or sample_every < 1:
+        every = max(1, math.ceil(n_steps / DEFAULT_SAMPLES))
+        full, rest = divmod(n_steps, every)
+        return [(full, every)] + ([(1, rest)] if rest else [])
+    if int(sample_every) != sample_every or sample_every < 1:
         raise InputError(
             f"sample_every={sample_every!r} must be a positive integer number of steps "
             f"(or None for at most {DEFAULT_SAMPLES} samples)")
-    sample_every = int(sample_every)
-    return max(1, int(math.ceil(n_steps / sample_every))), sample_every
+    every = int(sample_every)
+    return [(max(1, int(math.ceil(n_steps / every))), every)]
 
 
 def prepare(scene: Scene, dtype, sim: Simulator | None = None):
@@ -180,20 +188,23 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
     if probes is not None:
         raise InputError("probes are for thermal scenes; use receivers for mechanics")
     config = scene.config
+    check_shapes(scene.params, config.n_particles, config.n_bonds)
     spec = _receiver_spec(config, receivers)
     terms = _energy_terms(energy)
     dtype = working_dtype(dtype)
     dt_used, h_crit = timestep.choose_time_step(config, scene.params, dt, safety,
                                                 scene.state.velocity)
-    n_samples, every = _steps(duration, n_steps, dt_used, sample_every)
+    plan = _plan(duration, n_steps, dt_used, sample_every)
     sim = make_simulator(config, scene.params, kernel)
     params, state = prepare(scene, dtype, sim)
     observe = observer(sim, config, spec, terms)
     dt_arr = jnp.asarray(dt_used, dtype)
     records = [jax.tree_util.tree_map(lambda x: x[None], observe(params, state))]
-    extra = 0
-    with HostLoop(progress, n_samples) as loop:
-        for size in _host_chunks(n_samples, config.n_particles, every):
+    extra, steps_done = 0, 0
+    chunks = [(size, every) for n_block, every in plan
+              for size in _host_chunks(n_block, config.n_particles, every)]
+    with HostLoop(progress, sum(n for n, _ in plan)) as loop:
+        for size, every in chunks:
             start = state
             while True:
                 new_state, obs = compiled_rollout(sim, observe, size, every)(
@@ -205,9 +216,10 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
                 start = start._replace(contacts=grow(config, start.contacts, pos, extra))
             if _nonfinite(new_state):
                 _blown_up(scene, sim, params, start, obs, records, dt_arr, dt_used,
-                          h_crit, size * every, every, spec, output)
+                          h_crit, steps_done, size * every, every, spec, output)
             records.append(obs)
             state = new_state
+            steps_done += size * every
             loop.update(size)
     result = _result(scene, sim, params, records, dt_used, h_crit, state, spec,
                      loop.interrupted)
@@ -217,12 +229,12 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
 
 
 def _blown_up(scene, sim, params, start, obs, records, dt_arr, dt_used, h_crit,
-              n_steps, every, spec, output):
+              steps_done, n_steps, every, spec, output):
     """Raise ``SimulationError`` for a chunk that went non-finite, keeping (and
     saving) the samples recorded before the bad step."""
     k, particle, quantity = _first_nonfinite(sim, params, start, dt_arr, n_steps)
     done = sum(r["time"].shape[0] for r in records) - 1
-    step_no = done * every + k
+    step_no = steps_done + k
     good = (k - 1) // every
     if good:
         records.append(jax.tree_util.tree_map(lambda x: x[:good], obs))

@@ -27,6 +27,7 @@ from typing import Callable, NamedTuple
 import jax
 import numpy as np
 
+from dshaft._util import caller_stacklevel
 from dshaft.errors import InputError
 from dshaft.lattice import sublattice
 from dshaft.mechanics import energy
@@ -110,7 +111,7 @@ def _make(config, shapes: tuple, kernel: str) -> Simulator:
         warnings.warn(
             f"this {config.builder} scene runs on the {backend.describe()} path "
             f"(much slower than the sub-lattice stencil): {backend.reason}",
-            PerformanceWarning, stacklevel=4)
+            PerformanceWarning, stacklevel=caller_stacklevel())
     return _mechanics(config, backend)
 
 

@@ -9,8 +9,11 @@ m/s, and s).
 
 from __future__ import annotations
 
+import numpy as np
+
 from dshaft import params as schema
 from dshaft.contacts import LAWS, bonds
+from dshaft.errors import InputError
 from dshaft.params import Param
 
 KIND = "mechanics"
@@ -40,3 +43,21 @@ def shape_allowed(name: str, shape: tuple, n_particles: int, n_bonds: int) -> bo
         return True
     return ((p.per_particle and shape == (n_particles,))
             or (p.per_bond and shape == (n_bonds,)))
+
+
+def check_shapes(params: dict, n_particles: int, n_bonds: int) -> None:
+    """InputError naming the first parameter whose array shape its schema entry
+    does not allow, with the shapes it does allow."""
+    table = schema.schema(KIND)
+    for name, p in table.items():
+        if name not in params:
+            continue
+        shape = tuple(np.shape(params[name]))
+        if not shape_allowed(name, shape, n_particles, n_bonds):
+            allowed = ["a scalar"]
+            if p.per_particle:
+                allowed.append(f"({n_particles},) per particle")
+            if p.per_bond:
+                allowed.append(f"({n_bonds},) per bond")
+            raise InputError(f"params[{name!r}] has shape {shape}; {name} ({p.doc}, "
+                             f"{p.unit}) must be {' or '.join(allowed)}")

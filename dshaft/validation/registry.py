@@ -1,8 +1,15 @@
-"""Where ``dshaft validate`` finds its cases.
+"""Where ``dshaft validate`` finds its cases: a list of ``Producer`` records.
 
-The core's producers are listed here; packages installed beside dshaft (calibration,
-later inverse) declare theirs as an entry point in the group ``dshaft.validation``,
-an object that is a list of producers, so the core never imports them by name.
+The core's producers (``mechanics``, ``contacts``, ``thermal``) are listed here;
+packages installed beside dshaft (calibration, later inverse) declare theirs as an
+entry point in the group ``dshaft.validation`` naming a list of producers, e.g. in
+their ``pyproject.toml``::
+
+    [project.entry-points."dshaft.validation"]
+    calibration = "calibration.validation:PRODUCERS"
+
+so that the core never imports them by name. ``Producer`` itself lives in the leaf
+``dshaft.validation.case``, which the case modules import.
 """
 
 from __future__ import annotations
@@ -10,14 +17,37 @@ from __future__ import annotations
 from importlib.metadata import entry_points
 
 from dshaft.validation import contacts, mechanics, thermal
+from dshaft.validation.case import Producer
 
 GROUP = "dshaft.validation"
-CORE = (mechanics.PRODUCERS + contacts.PRODUCERS + thermal.PRODUCERS)
+CORE: tuple[Producer, ...] = tuple(mechanics.PRODUCERS + contacts.PRODUCERS
+                                   + thermal.PRODUCERS)
 
 
-def producers() -> list:
-    """The core's producers, then each installed package's."""
-    found = list(CORE)
-    for ep in sorted(entry_points(group=GROUP), key=lambda e: e.name):
-        found.extend(ep.load())
+def installed() -> list[Producer]:
+    """The producers of installed packages, in the order of their entry-point names.
+
+    An entry point installed twice (an editable and a regular install) counts once.
+    An entry point that fails to import, or names something other than a list of
+    ``Producer``, raises ImportError / TypeError naming it.
+    """
+    found, seen = [], set()
+    for ep in sorted(entry_points(group=GROUP), key=lambda e: (e.name, e.value)):
+        if ep.value in seen:
+            continue
+        seen.add(ep.value)
+        try:
+            listed = ep.load()
+        except ImportError as exc:
+            raise ImportError(f"entry point {ep.name} = {ep.value!r} in group "
+                              f"{GROUP!r} does not import: {exc}") from exc
+        if not all(isinstance(p, Producer) for p in listed):
+            raise TypeError(f"entry point {ep.name} = {ep.value!r} in group {GROUP!r} "
+                            "must be a list of dshaft.validation.case.Producer")
+        found.extend(listed)
     return found
+
+
+def producers() -> list[Producer]:
+    """The core's producers, then each installed package's."""
+    return list(CORE) + installed()

@@ -1,24 +1,22 @@
-"""Unbonded contact laws: Hertz normal force and contact time, Mindlin-Deresiewicz
-tangential history against its closed-form curves (Johnson 1985, ch. 7), linear
-restitution (seed 5.28), energy balance, grad against finite differences, jit
-against eager."""
+"""The Hertz-Mindlin-Deresiewicz law (``dshaft.contacts.hertz``), one pair at a time:
+Hertz normal force, energy and stiffness, the contact time of a whole collision,
+the Mindlin-Deresiewicz tangential history against its closed-form curves
+(Johnson 1985, ch. 7), energy closure, jit against eager."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import dshaft
-from dshaft.contacts import hertz, validation
+from dshaft.contacts import hertz
 from dshaft.contacts.kinematics import PairGeometry
-from dshaft.scene import MechConfig, Scene
-from dshaft.scenes import _initial_state, _params
+from dshaft.validation import contacts as contact_cases
 
 RADIUS, DENSITY, YOUNGS, POISSON = 0.01, 2500.0, 7e10, 0.22
 MASS = DENSITY * 4.0 / 3.0 * np.pi * RADIUS**3
 
 
-def _geometry(overlap, v_rel, dtype=jnp.float64):
+def _geometry(overlap, v_rel, dtype="float64"):
     return PairGeometry(
         jnp.asarray([0.0, 0.0, 1.0], dtype),
         jnp.asarray(overlap, dtype),
@@ -57,11 +55,13 @@ def test_hertz_normal_force_energy_and_stiffness():
     assert float(jax.grad(normal)(delta)) == pytest.approx(
         2 * e_star * np.sqrt(r_star * delta), rel=1e-12
     )
-    assert np.isfinite(float(jax.grad(normal)(0.0)))
+    # The tangent stiffness vanishes at first touch, and its derivative stays finite.
+    assert float(jax.grad(normal)(0.0)) == 0.0
 
 
-def test_hertz_contact_time_matches_theory():
-    measured, theory = validation.measure_hertz_contact_time(fast=True)
+def test_hertz_contact_time_matches_theory(precision):
+    measured, theory = contact_cases.measure_hertz_contact_time(fast=True,
+                                                                dtype=precision)
     # t_c = 2.868 (m*^2/(R* E*^2 v))^(1/5); 2.868 is rounded (8e-5).
     assert abs(measured / theory - 1) < 5e-4
 
@@ -69,7 +69,7 @@ def test_hertz_contact_time_matches_theory():
 # --- Mindlin-Deresiewicz --------------------------------------------------------
 
 
-def _drive(path, friction, delta=1e-5, dtype=jnp.float64, overlaps=None):
+def _drive(path, friction, delta=1e-5, dtype="float64", overlaps=None):
     """Drive the kernel along tangential displacements ``path`` (m) along x.
 
     Returns (tangential force (n, 3) N, dissipated (n,) J, tangential stored energy
@@ -114,7 +114,6 @@ def _md_constants(friction, delta=1e-5):
 def test_md_loading_unloading_reloading_follow_closed_form(precision, amplitude):
     """0 -> +A -> -A -> +A; each branch against the PHYSICS.md formula, written
     as delta_t(T) and evaluated at the kernel's T."""
-    dtype = jnp.float64 if precision == "float64" else jnp.float32
     friction, n = 0.5, 200
     limit, slide, a, s = _md_constants(friction)
     top = amplitude * slide
@@ -125,7 +124,7 @@ def test_md_loading_unloading_reloading_follow_closed_form(precision, amplitude)
             np.linspace(-top, top, 2 * n + 1)[1:],
         ]
     )
-    force, diss, _ = _drive(path, friction, dtype=dtype)
+    force, diss, _ = _drive(path, friction, dtype=precision)
     t = force[:, 0]
     x = path[1:]
     peak = limit * (1 - (1 - amplitude) ** 1.5)
@@ -208,146 +207,20 @@ def test_md_normal_load_change_keeps_force_then_caps():
     overlaps = np.concatenate(
         [np.full(50, 1e-5), np.linspace(1e-5, 2e-5, 30), np.linspace(2e-5, 2e-6, 30)]
     )
-    force, diss, _ = _drive(path, friction, overlaps=overlaps)
+    force, _, _ = _drive(path, friction, overlaps=overlaps)
     t = force[:, 0]
-    assert np.allclose(t[50:80], t[49], rtol=1e-12)
-    limit_end = limit * (2e-6 / 1e-5) ** 1.5
-    assert t[-1] == pytest.approx(limit_end, rel=1e-12)
-    assert np.all(np.isfinite(diss))
-
-
-# --- whole collisions -------------------------------------------------------------
-
-
-@pytest.mark.parametrize("restitution", [0.3, 0.8])
-def test_linear_restitution_and_contact_time(restitution):
-    measured = validation.measure_linear_restitution(True, restitution=restitution)
-    assert abs(measured / restitution - 1) < 4e-3
-    scene = dshaft.scenes.binary_collision(
-        contact="linear", kn=1e5, restitution=restitution
-    )
-    zeta = float(scene.params["damping"])
-    t_c = validation.linear_contact_time(1e5, MASS, zeta)
-    times, overlap, _ = validation.collision_record(scene, t_c / 1000, 1.2 * t_c)
-    # The force is not clipped, so the overlap returns to zero at t_c (5.28); the
-    # dashpot sees the half-step velocity, a first-order phase lag (1.3e-3 at
-    # t_c/400 for e = 0.3).
-    assert validation.contact_end(times, overlap)[0] == pytest.approx(t_c, rel=7e-4)
-
-
-def _oblique(friction=0.4, youngs=1e9, damping=0.2, tangential=0.6):
-    """Two Hertz spheres, head-on speed 1 m/s plus a tangential relative speed."""
-    ref = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 2 * RADIUS]])
-    vel = np.array([[0.0, 0.0, 0.5], [tangential, 0.0, -0.5]])
-    empty = np.zeros(0, np.int64)
-    config = MechConfig(
-        builder="oblique",
-        builder_args=(),
-        reference=ref,
-        radius=np.full(2, RADIUS),
-        fixed=np.zeros(2, bool),
-        bond_i=empty,
-        bond_j=empty,
-        bond_vector=np.zeros((0, 3)),
-        contact="hertz",
-        shear=True,
-        rotations=True,
-        friction=friction is not None,
-    )
-    params = _params(MASS, 0.0, damping=damping, friction=friction or 0.0,
-                     youngs=youngs, poisson=POISSON)
-    state = _initial_state(2, 0, vel, shear=False, rotations=True)
-    return Scene(config, params, state)
-
-
-@pytest.mark.parametrize("case", ["linear", "hertz", "oblique_md"])
-def test_damped_collision_energy_balance(case):
-    if case == "oblique_md":
-        scene = _oblique()
-        t_c = validation.hertz_contact_time_theory(RADIUS, DENSITY, 1.0, 1e9, POISSON)
-    elif case == "hertz":
-        scene = dshaft.scenes.binary_collision(contact="hertz", restitution=0.6)
-        t_c = validation.hertz_contact_time_theory(
-            RADIUS, DENSITY, 1.0, YOUNGS, POISSON
-        )
-    else:
-        scene = dshaft.scenes.binary_collision(
-            contact="linear", kn=1e5, restitution=0.4
-        )
-        t_c = validation.linear_contact_time(1e5, MASS, float(scene.params["damping"]))
-    result = dshaft.run(scene, duration=1.5 * t_c, dt=t_c / 1000)
-    e = {k: np.asarray(v) for k, v in result.energy.items()}
-    e0 = e["total"][0]
-    # First order in dt (the dashpot work is counted at the half-step velocity):
-    # 1.8e-3 (linear), 7.9e-4 (Hertz), 6.0e-4 (oblique MD) at t_c/1000, halving with dt.
-    assert np.max(np.abs(e["total"] - e0)) / e0 < 2.5e-3
-    assert e["dissipated"][-1] > 0.05 * e0  # the damping did work
-    assert e["elastic"][-1] == 0.0  # separated
-    assert e["kinetic"][-1] + e["rotational"][-1] + e["dissipated"][
-        -1
-    ] == pytest.approx(e0, rel=2.5e-3)
-    if case == "oblique_md":
-        assert e["rotational"][-1] > 1e-3 * e0  # friction spun the spheres
-        spin = np.asarray(result.final.angular_velocity)
-        assert np.allclose(spin[0], spin[1], rtol=1e-9)  # equal and same sense
-
-
-# --- gradients, jit -------------------------------------------------------------
-
-
-def _central_difference(fn, x, rel_step=1e-5):
-    h = rel_step * abs(x)
-    return (fn(x + h) - fn(x - h)) / (2 * h)
-
-
-def _rebound(scene, dt, n_steps):
-    result = dshaft.run(scene, n_steps=n_steps, dt=dt)
-    v = result.final.velocity
-    return v[1, 2] - v[0, 2], result.final.position[1, 2] - result.final.position[0, 2]
-
-
-def test_grad_of_hertz_rebound_matches_finite_differences():
-    """d(rebound speed)/d(damping) and d(final gap)/d(youngs) against central FD."""
-    base = dshaft.scenes.binary_collision(contact="hertz", restitution=0.5)
-    t_c = validation.hertz_contact_time_theory(RADIUS, DENSITY, 1.0, YOUNGS, POISSON)
-    dt, n_steps = t_c / 200, 260
-
-    def outcome(damping, youngs):
-        scene = base.with_params(damping=damping, youngs=youngs)
-        return jnp.stack(_rebound(scene, dt, n_steps))
-
-    zeta = float(base.params["damping"])
-    jac = jax.jacrev(outcome, argnums=(0, 1))(jnp.asarray(zeta), jnp.asarray(YOUNGS))
-    fd_zeta = _central_difference(lambda z: float(outcome(z, YOUNGS)[0]), zeta)
-    fd_youngs = _central_difference(lambda y: float(outcome(zeta, y)[1]), YOUNGS)
-    for grad, fd in ((float(jac[0][0]), fd_zeta), (float(jac[1][1]), fd_youngs)):
-        assert np.isfinite(grad) and abs(grad - fd) <= 1e-5 * abs(fd), (grad, fd)
-
-
-def test_grad_through_md_tangential_law():
-    t_c = validation.hertz_contact_time_theory(RADIUS, DENSITY, 1.0, 1e9, POISSON)
-    dt, n_steps = t_c / 200, 300
-
-    def spin(friction, youngs):
-        scene = _oblique().with_params(friction=friction, youngs=youngs)
-        return dshaft.run(scene, n_steps=n_steps, dt=dt).final.angular_velocity[1, 1]
-
-    f0, y0 = 0.4, 1e9
-    g_f, g_y = jax.grad(spin, argnums=(0, 1))(jnp.asarray(f0), jnp.asarray(y0))
-    fd_f = _central_difference(
-        lambda f: float(spin(jnp.asarray(f), jnp.asarray(y0))), f0
-    )
-    fd_y = _central_difference(
-        lambda y: float(spin(jnp.asarray(f0), jnp.asarray(y))), y0
-    )
-    assert abs(float(g_f) - fd_f) <= 1e-5 * abs(fd_f), (g_f, fd_f)
-    assert abs(float(g_y) - fd_y) <= 1e-4 * abs(fd_y), (g_y, fd_y)
+    cap = limit * (overlaps / 1e-5) ** 1.5  # f N(delta)
+    capped = cap < t[49]
+    assert capped.sum() >= 5 and capped[-1] and not capped[:80].any()
+    assert np.allclose(t[50:][~capped[50:]], t[49], rtol=1e-12)
+    np.testing.assert_allclose(t[capped], cap[capped], rtol=1e-12)
+    assert np.all(force[:, 1:] == 0.0)
 
 
 def test_md_kernel_jit_matches_eager():
     friction = 0.5
     _, slide, _, _ = _md_constants(friction)
-    hist = hertz.init_history((), jnp.float64)
+    hist = hertz.init_history((), "float64")
     hist = dict(
         hist,
         force=jnp.asarray([3.0, -1.0, 0.0]),

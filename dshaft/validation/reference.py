@@ -1,0 +1,211 @@
+"""Analytic reference solutions: one copy, used by ``dshaft validate`` and the bench.
+
+Everything here is plain NumPy/``math`` on host floats, computed independently of
+the simulator (closed forms, eigen-decompositions, series, quadrature); nothing is
+copied from a previous run. SI units throughout, temperatures in degrees C.
+
+Mechanics
+  * ``chain_velocity`` / ``chain_displacement``: the undamped fixed-free chain of
+    ``n`` equal balls joined by springs ``kn``, ball 0 fixed, the top ball given
+    velocity ``-v0`` at t = 0 (seed Fig. 5.9). Modal solution of ``M u'' = -K u``.
+  * ``stack_static_top``: static height of the top ball of a stack on a fixed ball.
+  * ``fcc_c11``: ``C11 = 2 kn / a`` of a central-spring FCC lattice (a = sqrt(2) d).
+  * ``p_wave_speed_100``: ``c_p = d sqrt((kn + ks)/m)`` along [100] (PHYSICS.md 2).
+
+Contacts (two equal spheres, head on)
+  * ``hertz_contact_time``: ``t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5)`` (Johnson 1985).
+  * ``linear_contact_time``: ``t_c = pi / sqrt(k/m* - (C/(2 m*))^2)`` (seed eq. 5.28).
+
+Thermal (PHYSICS.md section 3)
+  * ``slab_temperature``: slab with faces held at 0 and uniform generation (Fourier).
+  * ``semi_infinite_temperature``: ``T_s + (T_i - T_s) erf(x / (2 sqrt(alpha t)))``.
+  * ``sine_decay_rate``: decay rate ``alpha |k|^2`` of a sinusoidal field.
+  * ``adiabatic_rise`` and ``adiabatic_time_at_age``: adiabatic curing (Schindler &
+    Folliard 2005 hydration with the Arrhenius equivalent age).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from dshaft.thermal.hydration import GAS_CONSTANT, KELVIN
+
+HOUR = 3600.0
+
+
+# --- mechanics -------------------------------------------------------------------
+
+
+def _chain_modes(n: int, kn: float, mass: float, v0: float):
+    """(omega (n-1,) rad/s, eigenvectors (n-1, n-1), modal amplitudes of v(0) (n-1,))
+    of the fixed-free chain's ``K/m`` over the free balls 1..n-1.
+
+    ``K`` is tridiagonal: ``2 kn`` on the diagonal except ``kn`` for the free top
+    ball, ``-kn`` beside it; the top ball starts at velocity ``-v0``.
+    """
+    k = np.zeros((n - 1, n - 1))
+    idx = np.arange(n - 1)
+    k[idx, idx] = 2.0 * kn
+    k[-1, -1] = kn
+    k[idx[:-1], idx[:-1] + 1] = k[idx[:-1] + 1, idx[:-1]] = -kn
+    w2, phi = np.linalg.eigh(k / mass)
+    start = np.zeros(n - 1)
+    start[-1] = -v0
+    return np.sqrt(w2), phi, phi.T @ start
+
+
+def chain_velocity(n: int, kn: float, mass: float, v0: float,
+                   times: Sequence[float], nodes: Sequence[int]) -> np.ndarray:
+    """Exact semi-discrete velocities (m/s) of the undamped fixed-free chain.
+
+    ``n`` balls of ``mass`` kg joined by springs ``kn`` N/m, ball 0 fixed, the top
+    ball (n - 1) starting at ``-v0`` m/s, all at rest length:
+    ``v(t) = sum_k phi_k (phi_k . v(0)) cos(omega_k t)``, eigenpairs of ``K/m``.
+    Returns shape ``(len(times), len(nodes))``; ``nodes`` index all n balls (ball 0
+    has velocity 0).
+    """
+    omega, phi, coef = _chain_modes(n, kn, mass, v0)
+    full = np.zeros((len(times), n))
+    full[:, 1:] = (np.cos(np.outer(times, omega)) * coef) @ phi.T
+    return full[:, nodes]
+
+
+def chain_displacement(n: int, kn: float, mass: float, v0: float,
+                       times: Sequence[float], nodes: Sequence[int]) -> np.ndarray:
+    """Exact displacements (m) of the chain of ``chain_velocity``:
+    ``u(t) = sum_k phi_k (phi_k . v(0)) sin(omega_k t) / omega_k``.
+
+    Shape ``(len(times), len(nodes))``; ball 0 stays at 0.
+    """
+    omega, phi, coef = _chain_modes(n, kn, mass, v0)
+    full = np.zeros((len(times), n))
+    full[:, 1:] = (np.sin(np.outer(times, omega)) / omega * coef) @ phi.T
+    return full[:, nodes]
+
+
+def stack_static_top(n_balls: int, diameter: float, mass: float, kn: float,
+                     gravity: float) -> float:
+    """Static centre height (m) of the top ball of a stack on a fixed bottom ball.
+
+    Linear contacts: the contact below ball a carries ``(n - a) m g``, so the top
+    sits at ``(n - 1) d - n (n - 1)/2 m g / kn`` (9 balls: ``8 d - 36 m g / kn``).
+    """
+    n = n_balls
+    return (n - 1) * diameter - n * (n - 1) / 2 * mass * gravity / kn
+
+
+def fcc_c11(kn: float, spacing: float) -> float:
+    """``C11 = 2 kn / a`` (Pa) of a central-spring FCC lattice, cubic edge
+    ``a = sqrt(2) d`` for nearest-neighbour distance ``d`` = ``spacing`` m."""
+    return 2 * kn / (np.sqrt(2) * spacing)
+
+
+def p_wave_speed_100(spacing: float, kn: float, mass: float, ks: float = 0.0) -> float:
+    """Long-wave P speed (m/s) along [100] of the FCC lattice:
+    ``c_p = d sqrt((kn + ks) / m)`` (PHYSICS.md section 2)."""
+    return spacing * math.sqrt((kn + ks) / mass)
+
+
+# --- contacts --------------------------------------------------------------------
+
+
+def hertz_contact_time(radius: float, density: float, velocity: float,
+                       youngs: float, poisson: float) -> float:
+    """Duration (s) of an elastic head-on Hertz collision of two equal spheres.
+
+    ``t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5)`` with ``m* = m/2``, ``R* = R/2``,
+    ``E* = E / (2 (1 - nu^2))`` and ``v`` the relative impact speed (m/s);
+    2.868 = 2 x 1.4716 x (15/16)^(2/5) rounded to four figures (Johnson 1985,
+    eq. 11.24 with the Hertz force law). ``radius`` m, ``density`` kg/m^3,
+    ``youngs`` Pa.
+    """
+    mass = density * 4.0 / 3.0 * np.pi * radius**3
+    m_star, r_star = 0.5 * mass, 0.5 * radius
+    e_star = youngs / (2.0 * (1.0 - poisson**2))
+    return 2.868 * (m_star**2 / (r_star * e_star**2 * velocity)) ** 0.2
+
+
+def linear_contact_time(kn: float, mass: float, damping_ratio: float) -> float:
+    """Duration (s) of a linear spring-dashpot contact of two equal spheres.
+
+    ``t_c = pi / sqrt(k/m* - (C/(2 m*))^2)``, ``m* = m/2``,
+    ``C = 2 zeta sqrt(m* k)`` (seed eq. 5.28); ``kn`` N/m, ``mass`` kg of one
+    sphere, ``damping_ratio`` zeta (0 gives ``pi sqrt(m*/k)``).
+    """
+    m_star = 0.5 * mass
+    c = 2.0 * damping_ratio * np.sqrt(m_star * kn)
+    return float(np.pi / np.sqrt(kn / m_star - (c / (2.0 * m_star)) ** 2))
+
+
+# --- thermal ---------------------------------------------------------------------
+
+
+def slab_temperature(x: float, t: float, length: float = 2.0, k: float = 2.0,
+                     rho_c: float = 2.4e6, q: float = 1000.0,
+                     terms: int = 400) -> float:
+    """Temperature rise (K) at depth ``x`` m and time ``t`` s of a slab of thickness
+    ``length`` m, faces held at 0, uniform generation ``q`` W/m^3 from t = 0.
+
+    ``T = q x (L - x) / (2 k) - sum_{n odd} 4 q L^2 / (k (n pi)^3)
+    sin(n pi x / L) exp(-(n pi / L)^2 alpha t)``, ``alpha = k / (rho c)``;
+    ``k`` W/(m K), ``rho_c`` J/(m^3 K), the first ``terms`` odd terms.
+    """
+    alpha = k / rho_c
+    n = np.arange(1, 2 * terms, 2)
+    series = (4 * q * length**2 / (k * (n * np.pi) ** 3)
+              * np.sin(n * np.pi * x / length)
+              * np.exp(-((n * np.pi / length) ** 2) * alpha * t))
+    return q * x * (length - x) / (2 * k) - series.sum()
+
+
+def semi_infinite_temperature(x: float, t: float, alpha: float, surface: float,
+                              initial: float) -> float:
+    """Temperature (C) at depth ``x`` m after ``t`` s in a half-space at ``initial``
+    whose face is held at ``surface`` from t = 0:
+    ``T_s + (T_i - T_s) erf(x / (2 sqrt(alpha t)))``, diffusivity ``alpha`` m^2/s."""
+    return surface + (initial - surface) * math.erf(x / (2 * math.sqrt(alpha * t)))
+
+
+def sine_decay_rate(k: float, rho_c: float, wave: np.ndarray) -> float:
+    """Decay rate (1/s) ``alpha |k|^2`` of a field ``sin(k . x)``, wave vector
+    ``wave`` (3,) rad/m, conductivity ``k`` W/(m K), ``rho_c`` J/(m^3 K)."""
+    return k / rho_c * float(wave @ wave)
+
+
+def adiabatic_rise(heat: float, binder: float, alpha_u: float,
+                   heat_capacity: float) -> float:
+    """Final adiabatic temperature rise (K): ``H_u C_c alpha_u / (rho c)``, with
+    ``heat`` H_u J/kg, ``binder`` C_c kg/m^3, ``heat_capacity`` rho c J/(m^3 K)."""
+    return heat * binder * alpha_u / heat_capacity
+
+
+def adiabatic_time_at_age(te_target: float = 24 * HOUR, t0: float = 20.0,
+                          rise: float = 57.5, tau: float = 15 * HOUR,
+                          beta: float = 0.75, energy: float = 40e3,
+                          t_ref: float = 20.0) -> tuple[float, float]:
+    """(t s, T C) when the equivalent age reaches ``te_target`` s in adiabatic curing.
+
+    Adiabatic, T is a function of the equivalent age alone:
+    ``T(t_e) = T_0 + dT_max exp(-(tau/t_e)^beta)``, so
+    ``t = int_0^{t_e} exp(-(E/R)(1/T_r - 1/T(s))) ds`` (T in kelvin, ``energy`` E
+    J/mol, ``tau`` s).
+    """
+    def temperature(te):
+        return t0 + rise * math.exp(-((tau / te) ** beta)) if te > 0 else t0
+
+    def dt_dte(te):
+        t_k = temperature(te) + KELVIN
+        return math.exp(-energy / GAS_CONSTANT * (1 / (t_ref + KELVIN) - 1 / t_k))
+
+    # Composite 16-point Gauss-Legendre over 400 panels: the integrand is smooth
+    # (it starts at 1 and rises with the temperature), so this is exact to ~1e-12.
+    nodes, weights = np.polynomial.legendre.leggauss(16)
+    edges = np.linspace(0.0, te_target, 401)
+    t = 0.0
+    for a, b in zip(edges[:-1], edges[1:]):
+        x = 0.5 * (b - a) * nodes + 0.5 * (a + b)
+        t += 0.5 * (b - a) * sum(w * dt_dte(xi) for w, xi in zip(weights, x))
+    return t, temperature(te_target)
