@@ -5,7 +5,9 @@ axis on x = y = 0, head at z = 0 (the ground surface) and toe at z = -length;
 ``thermal_cylinder`` its axis on x = y = 0 from z = 0 to z = length; ``thermal_slab``
 its faces at z = 0 and z = thickness, periodic sideways. Shaft and cylinder are
 modelled as a quarter (insulated symmetry planes x = 0 and y = 0, see
-``geometry``); energies and the summary refer to the whole body.
+``geometry``); energies and the summary refer to the whole body. The parameters a
+scene carries are those of the thermal terms it uses, with their units, as
+declared in ``dshaft.thermal.materials.TERMS`` (``dshaft.params`` kind "thermal").
 """
 
 from __future__ import annotations
@@ -15,11 +17,13 @@ import numpy as np
 from dshaft import checks
 from dshaft.errors import InputError
 from dshaft.lattice import SQRT2
+from dshaft.params import unit
 from dshaft.scene import Scene
 from dshaft.thermal.air import air_series
+from dshaft.thermal.config import ThermalConfig, initial_state
 from dshaft.thermal.geometry import build_grid
 from dshaft.thermal.hydration import Mix, Soil
-from dshaft.thermal.network import ThermalConfig, initial_state
+from dshaft.thermal.materials import scene_params
 
 __all__ = ["drilled_shaft", "thermal_cylinder", "thermal_slab"]
 
@@ -29,18 +33,26 @@ def _args(**kwargs):
 
 
 def _params(k_u, rho_c, heat_rate, h_conv, air, mix: Mix | None = None,
-            soil: Soil | None = None) -> dict:
-    params = {"k_u": float(k_u), "rho_c": float(rho_c), "heat_rate": float(heat_rate),
+            soil: Soil | None = None, radius=None) -> dict:
+    """The scene's params: the names of the thermal terms it uses
+    (``dshaft.thermal.materials.TERMS``), valued from the builder's arguments."""
+    terms = ["conduction", "generation", "convection"]
+    values = {"k_u": float(k_u), "rho_c": float(rho_c), "heat_rate": float(heat_rate),
               "h_conv": float(h_conv), "air_temperature": air}
     if mix is not None:
-        params.update(mix.parameters())
+        terms += ["hydration", "van_breugel"]
+        values.update(mix.parameters())
         masses = mix.masses()
-        params.update(binder=mix.binder, water_mass=masses["water"],
+        values.update(binder=mix.binder, water_mass=masses["water"],
                       aggregate_mass=masses["aggregate"], c_cement=mix.c_cement,
                       c_aggregate=mix.c_aggregate, c_water=mix.c_water)
     if soil is not None:
-        params.update(soil_k=soil.conductivity, soil_rho_c=soil.heat_capacity)
-    return params
+        terms.append("soil")
+        values.update(soil_k=soil.conductivity, soil_rho_c=soil.heat_capacity)
+    if radius is not None:
+        terms.append("shaft")
+        values["radius"] = radius
+    return scene_params(terms, **values)
 
 
 def _pairs(grid, concrete):
@@ -93,18 +105,20 @@ def thermal_slab(thickness: float = 2.0, spacing: float = 0.02,
                         ("conductivity", conductivity), ("density", density),
                         ("specific_heat", specific_heat)):
         checks.positive(name, value)
-    checks.non_negative("heat_rate", heat_rate, "W/m^3")
+    checks.non_negative("heat_rate", heat_rate, unit("heat_rate"))
     layers = max(2, 2 * int(round(thickness / (spacing / SQRT2) / 2)))
     d = thickness * SQRT2 / layers
     grid = build_grid(
         d, (0.0, 0.0, 0.0), (2, 2, layers + 1),
-        inside_fn=lambda p: np.ones(len(p), bool), air_fn=lambda p: np.zeros(len(p), bool),
+        inside_fn=lambda p: np.ones(len(p), bool),
+        air_fn=lambda p: np.zeros(len(p), bool),
         fixed_fn=lambda idx, p: (idx[:, 2] == 0) | (idx[:, 2] == layers),
         periodic=(True, True, False))
     dims = (("geometry", "slab"), ("thickness", float(thickness)),
             ("period", 2 * d / SQRT2))
     config = _config("thermal_slab", _args(
-        thickness=thickness, spacing=spacing, conductivity=conductivity, density=density,
+        thickness=thickness, spacing=spacing, conductivity=conductivity,
+        density=density,
         specific_heat=specific_heat, heat_rate=heat_rate,
         face_temperature=face_temperature, initial_temperature=initial_temperature),
         grid, np.ones(grid.shape), dims, symmetry=1.0)
@@ -117,7 +131,8 @@ def thermal_cylinder(radius: float = 0.9, length: float = 0.5, spacing: float = 
                      conductivity: float = 2.0, density: float = 2400.0,
                      specific_heat: float = 1000.0, heat_rate: float = 0.0,
                      h_conv: float = 10.0, ambient_temperature: float = 0.0,
-                     initial_temperature: float = 0.0, ends: str = "insulated") -> Scene:
+                     initial_temperature: float = 0.0,
+                     ends: str = "insulated") -> Scene:
     """A solid cylinder (axis x = y = 0, z from 0 to length) cooling by convection
     (``h_conv`` W/(m^2 K) to ``ambient_temperature``) at its side; ``ends``
     "insulated" (symmetry planes) or "convective". Spacing adjusted to fit length."""
@@ -125,7 +140,7 @@ def thermal_cylinder(radius: float = 0.9, length: float = 0.5, spacing: float = 
                         ("conductivity", conductivity), ("density", density),
                         ("specific_heat", specific_heat)):
         checks.positive(name, value)
-    checks.non_negative("h_conv", h_conv, "W/(m^2 K)")
+    checks.non_negative("h_conv", h_conv, unit("h_conv"))
     checks.choice("ends", ends, ("insulated", "convective"))
     layers = max(1, int(round(length / (spacing / SQRT2))))
     d = length * SQRT2 / layers
@@ -174,11 +189,13 @@ def drilled_shaft(length: float = 10.0, diameter: float = 1.2, spacing: float = 
     mix = Mix() if mix is None else mix
     soil = Soil() if soil is None else soil
     if not isinstance(mix, Mix) or not isinstance(soil, Soil):
-        raise InputError("mix must be a dshaft.thermal.Mix and soil a dshaft.thermal.Soil")
-    for name, value in (("length", length), ("diameter", diameter), ("spacing", spacing),
+        raise InputError("mix must be a dshaft.thermal.Mix and soil a "
+                         "dshaft.thermal.Soil")
+    for name, value in (("length", length), ("diameter", diameter),
+                        ("spacing", spacing),
                         ("interface_width", interface_width)):
         checks.positive(name, value, "m" if name != "interface_width" else "")
-    checks.non_negative("h_conv", h_conv, "W/(m^2 K)")
+    checks.non_negative("h_conv", h_conv, unit("h_conv"))
     checks.in_range("placement_temperature", placement_temperature, -10.0, 60.0)
     air_times, air_values = air_series(air_temperature)
     r_shaft = diameter / 2.0
@@ -209,7 +226,8 @@ def drilled_shaft(length: float = 10.0, diameter: float = 1.2, spacing: float = 
     profile = {"node_radius": node_r, "layer": layer,
                "shaft_layer": shaft_layer[layer], "width": width}
     phi = 1.0 / (1.0 + np.exp(-(r_shaft - node_r) / width)) * shaft_layer[layer]
-    dims = (("geometry", "shaft"), ("radius", float(r_shaft)), ("length", float(length)),
+    dims = (("geometry", "shaft"), ("radius", float(r_shaft)),
+            ("length", float(length)),
             ("half_width", float(xmax)), ("bottom", float(z0)))
     config = _config("drilled_shaft", _args(
         length=length, diameter=diameter, spacing=spacing, mix=mix, soil=soil,
@@ -219,8 +237,7 @@ def drilled_shaft(length: float = 10.0, diameter: float = 1.2, spacing: float = 
         pairs=True,
         ref=mix.reference_temperature)
     params = _params(mix.k_u, mix.heat_capacity or 0.0, 0.0, h_conv, air_values,
-                     mix=mix, soil=soil)
-    params["radius"] = np.full(nz, r_shaft)
+                     mix=mix, soil=soil, radius=np.full(nz, r_shaft))
     temp = np.where(phi > 0.5, placement_temperature, soil.temperature)
     return Scene(config, params, initial_state(grid.shape, temp))
 
@@ -236,7 +253,8 @@ def adiabatic_block(mix: Mix, placement_temperature: float = 20.0,
     config = _config("adiabatic_block", _args(mix=mix), grid, np.ones(grid.shape), dims,
                      mix=mix, symmetry=1.0, ref=mix.reference_temperature)
     params = _params(mix.k_u, mix.heat_capacity or 0.0, 0.0, 0.0, 0.0, mix=mix)
-    return Scene(config, params, initial_state(grid.shape, float(placement_temperature)))
+    temp = float(placement_temperature)
+    return Scene(config, params, initial_state(grid.shape, temp))
 
 
 def periodic_block(cells: int, spacing: float, conductivity: float, rho_c: float,

@@ -1,7 +1,14 @@
-"""Air temperature at a thermal scene's free surface: a constant or a series."""
+"""Air temperature at a thermal scene's free surface: a constant or a series.
+
+Builders turn the user's ``air_temperature`` (degC, or {"times", "values"} in s and
+degC, e.g. ``daily_cycle``) into the config's ``air_times`` and the param
+``air_temperature`` (``air_series``); the step reads it at time t by linear
+interpolation (``air_temperature``), held constant beyond the series' ends.
+"""
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 
 from dshaft import checks
@@ -31,3 +38,12 @@ def daily_cycle(mean: float, amplitude: float, days: float, peak_hour: float = 1
     times = np.arange(0.0, days * 86400.0 + every, every)
     values = mean + amplitude * np.cos(2 * np.pi * (times - peak_hour * 3600.0) / 86400)
     return {"times": times, "values": values}
+
+
+def air_temperature(config, params, time):
+    """T_air(t), degC: the param, interpolated at ``time`` (s) for a series (the
+    series' times in the working dtype of ``time``)."""
+    if config.air_times.size:
+        times = jnp.asarray(config.air_times, jnp.result_type(time))
+        return jnp.interp(time, times, params["air_temperature"])
+    return params["air_temperature"]

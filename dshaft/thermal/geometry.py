@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from dshaft.errors import InputError
-from dshaft.lattice import HALF_VECTORS, NEIGHBOUR_VECTORS, SQRT2
+from dshaft.lattice import HALF_VECTORS, NEIGHBOUR_VECTORS, SQRT2, sublattice
 
 UNIT_VECTORS = NEIGHBOUR_VECTORS / SQRT2  # the 12 unit bond directions
 
@@ -70,20 +70,6 @@ class Grid:
     def node_positions(self) -> np.ndarray:
         """(N, 3) coordinates of the nodes in flat C order, m."""
         return self.positions()[self.node]
-
-
-def _shift(a, v, periodic, fill):
-    """b[p] = a[p + v] (wrapping on periodic axes, ``fill`` beyond the others)."""
-    out = a
-    for axis, s in enumerate(v):
-        if s == 0:
-            continue
-        out = np.roll(out, -s, axis=axis)
-        if not periodic[axis]:
-            sl = [slice(None)] * out.ndim
-            sl[axis] = slice(-s, None) if s > 0 else slice(0, -s)
-            out[tuple(sl)] = fill
-    return out
 
 
 def _reflect(q, n, periodic, mirror_low, mirror_high):
@@ -142,8 +128,9 @@ def build_grid(spacing, origin, shape, inside_fn, air_fn, fixed_fn=None,
     weight = np.where(node, weight, 0.0)
 
     bond_weight = np.zeros((6,) + shape)
+    node_pad = sublattice.pad(node, periodic)
     for k, v in enumerate(HALF_VECTORS):
-        w = (node & _shift(node, v, periodic, False)).astype(float)
+        w = (node & np.asarray(sublattice.read(node_pad, v))).astype(float)
         for a in range(3):
             if v[a] != 0:
                 continue

@@ -8,7 +8,8 @@ ACI Mater. J. 101(1); van Breugel (1997) for the specific heat. PHYSICS.md secti
   ``d t_e = exp((E/R) (1/T_r - 1/T)) dt``, T and T_r in kelvin, ``R = 8.314 J/(mol K)``.
 - Degree of hydration ``alpha(t_e) = alpha_u exp(-(tau/t_e)^beta)``, computed as
   ``alpha_u exp(-exp(beta (ln tau - ln t_e)))`` so that t_e -> 0 is finite (alpha = 0).
-- Heat released per unit volume over a step: ``H_u C_c (alpha_new - alpha_old)`` (J/m^3).
+- Heat released per unit volume over a step: ``H_u C_c (alpha_new - alpha_old)``
+  (J/m^3).
 - ``k(alpha) = k_u (1.33 - 0.33 alpha)`` (Schindler 2002);
   ``rho c = W_c alpha c_ef + W_c (1 - alpha) c_c + W_a c_a + W_w c_w`` with
   ``c_ef = 8.4 T[degC] + 339`` J/(kg K) (van Breugel 1997), in J/(m^3 K).
@@ -48,7 +49,8 @@ def _strict_keywords(cls):
 class Mix:
     """A concrete mix and the hydration parameters derived from it.
 
-    binder: cementitious content C_c, kg/m^3. w_cm: water / cementitious ratio (0.2-0.8).
+    binder: cementitious content C_c, kg/m^3. w_cm: water / cementitious ratio
+    (0.2-0.8).
     fly_ash, slag: mass fractions of the binder; fly_ash_cao: CaO fraction of the ash.
     c3s, c2s, c3a, c4af, so3, free_cao, mgo: Bogue mass fractions of the cement
     (must sum to <= 1). blaine: fineness, m^2/kg. density: kg/m^3.
@@ -97,7 +99,8 @@ class Mix:
         bogue = sum(getattr(self, n) for n in BOGUE)
         if bogue > 1.0 + 1e-9:
             raise InputError(
-                f"Mix cement composition c3s+c2s+c3a+c4af+so3+free_cao+mgo = {bogue:.4g} "
+                "Mix cement composition c3s+c2s+c3a+c4af+so3+free_cao+mgo = "
+                f"{bogue:.4g} "
                 "must not exceed 1 (mass fractions)")
         for name in ("c3s", "c3a", "so3"):
             checks.positive(f"Mix.{name}", getattr(self, name))
@@ -115,7 +118,8 @@ class Mix:
             checks.in_range("Mix.alpha_u", self.alpha_u, 0.0, 1.0, low_open=True)
 
     def parameters(self) -> dict:
-        """{H_u J/kg, alpha_u, tau s, beta, E J/mol}: overrides, else the regressions."""
+        """{H_u J/kg, alpha_u, tau s, beta, E J/mol}: overrides, else the
+        regressions."""
         derived = regressions(self)
         return {k: float(getattr(self, k)) if getattr(self, k) is not None else v
                 for k, v in derived.items()}

@@ -1,21 +1,22 @@
 """``run_thermal``: a thermal scene forward in time (what ``dshaft.run`` calls).
 
-The explicit heat map of ``network`` is integrated by diffrax: ``Euler`` on the term
-``increment(y, dt)/dt`` with ``StepTo`` at the step times (so each diffrax step is
-exactly one network step), ``SaveAt(ts=..., fn=observe)`` so only probes, the field
-extremes and the heat terms are recorded, and ``RecursiveCheckpointAdjoint`` for
-gradients. ``method="scan"`` runs the same map with a plain ``lax.scan`` (checkpointed
-the same way as ``dshaft.rollout``), for the overhead comparison in the benchmark.
-The run is split on the host into chunks, so Ctrl-C returns (and saves) the samples
-recorded so far, flagged ``interrupted``.
+The step comes from the scene's ``Simulator`` (``dshaft.make_simulator``; the
+thermal factory is ``dshaft.thermal.step.thermal_simulator``): each compiled chunk
+packs the state with its fixed fields once (``sim.pack``: conductances and bond
+factors once per chunk), then integrates the explicit heat map with diffrax:
+``Euler`` on the term ``sim.forces(y, dt)/dt`` (the step's increment) with
+``StepTo`` at the step times (so each diffrax step is exactly one network step),
+``SaveAt(ts=..., fn=observe)`` so only probes, the field extremes and the heat terms
+are recorded, and ``RecursiveCheckpointAdjoint`` for gradients. ``method="scan"``
+runs ``sim.step`` through the shared ``dshaft.rollout`` driver instead, for the
+overhead comparison in the benchmark. The run is split on the host into chunks, so
+Ctrl-C returns (and saves) the samples recorded so far, flagged ``interrupted``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
-from typing import Any
 
 import diffrax
 import jax
@@ -23,11 +24,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from dshaft import checks
-from dshaft.errors import InputError
-from dshaft.thermal import network
-from dshaft.thermal.geometry import nearest_nodes
 from dshaft._util import concrete, working_dtype
+from dshaft.errors import InputError
+from dshaft.mechanics.simulator import Simulator, make_simulator
 from dshaft.result import HostLoop, Result, ThermalFinal
+from dshaft.rollout import Loop, rollout
+from dshaft.thermal.config import device_geometry
+from dshaft.thermal.geometry import nearest_nodes
+from dshaft.thermal.step import Carry, check_dt, critical_dt, run_box
 
 SAFETY = 0.95  # default step as a fraction of the monotonicity limit
 LIMIT_PEAK_C = 70.0
@@ -85,8 +89,8 @@ def cage_probes(scene, cables: int = 4, cover: float = 0.075, every: float = 0.3
     config = scene.config
     geo = config.dim("geometry")
     if geo not in ("shaft", "cylinder"):
-        raise InputError(f"cage_probes needs a drilled_shaft or thermal_cylinder scene, "
-                         f"not {config.builder}")
+        raise InputError("cage_probes needs a drilled_shaft or thermal_cylinder "
+                         f"scene, not {config.builder}")
     if int(cables) != cables or cables < 1:
         raise InputError(f"cables={cables!r} must be a positive integer")
     radius, length = config.dim("radius"), config.dim("length")
@@ -99,10 +103,11 @@ def cage_probes(scene, cables: int = 4, cover: float = 0.075, every: float = 0.3
     return np.array([(r * np.cos(a), r * np.sin(a), zz) for zz in z for a in angles])
 
 
-def make_observe(config, probe_idx: tuple):
+def make_observe(config, probe_idx: tuple, sim: Simulator):
+    """observe(params, geom, state) -> the probes, the field extremes and the heat
+    terms of the whole body (``sim.energies``)."""
     idx = np.asarray(probe_idx, np.int64)
     centre, surface = config.centre_nodes, config.surface_nodes
-    sym = config.symmetry_factor
 
     def observe(params, geom, state):
         # Indices are recorded as floats: diffrax pre-fills its outputs with inf.
@@ -111,9 +116,9 @@ def make_observe(config, probe_idx: tuple):
         field = jnp.where(geom.peak.reshape(-1), temp, -jnp.inf)
         out = {"time": state.time, "temperature": temp[idx],
                "hydration": alpha.reshape(-1)[idx],
-               "peak": jnp.max(field), "peak_node": jnp.argmax(field).astype(temp.dtype),
-               "energy": {k: sym * getattr(state, k)
-                          for k in ("generated", "convected", "fixed", "stored")}}
+               "peak": jnp.max(field),
+               "peak_node": jnp.argmax(field).astype(temp.dtype),
+               "energy": sim.energies(params, state)}
         if centre.size:
             diff = temp[centre] - temp[surface]
             out["difference"] = jnp.max(diff)
@@ -125,31 +130,33 @@ def make_observe(config, probe_idx: tuple):
 
 @functools.lru_cache(maxsize=64)
 def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method: str,
-                   box=None):
-    """jit(chunk)(params, geom, state, t0, dt) -> (observations, final state).
+                   box=None) -> "CompiledChunk":
+    """chunk(params, geom, state, t0, dt) -> (observations, final state), jitted:
+    ``n_samples`` samples of ``n_sub`` steps each, by ``method``.
 
     box: the static grid box hydration is computed in (None = the nominal
-    ``network.hydration_box``, see ``network.run_box``)."""
-    increment, step = network.stepper(config, box)
-    observe = make_observe(config, probe_idx)
+    ``step.hydration_box``, see ``step.run_box``)."""
+    sim = make_simulator(config, {})  # a thermal simulator depends on the config only
+    observe = make_observe(config, probe_idx, sim)
     n_steps = n_samples * n_sub
 
     def chunk_diffrax(params, geom, state, t0, dt):
-        fields = network.with_conductances(
-            config, params, network.prepare_fields(config, params, geom), state)
+        fixed = sim.pack(params, state, geom, box).with_state(None)
 
         def vector_field(t, y, args):
-            inc = increment(*args, y, dt)
+            inc = sim.forces(args[0], args[1].with_state(y), dt)
             return jax.tree_util.tree_map(lambda a: a / dt, inc)
+
+        def save(t, y, args):
+            return observe(args[0], args[1].geometry, y)
 
         step_ts = t0 + dt * jnp.arange(n_steps + 1, dtype=dt.dtype)
         saveat = diffrax.SaveAt(subs=[
-            diffrax.SubSaveAt(ts=step_ts[n_sub::n_sub],
-                              fn=lambda t, y, args: observe(args[0], args[1], y)),
+            diffrax.SubSaveAt(ts=step_ts[n_sub::n_sub], fn=save),
             diffrax.SubSaveAt(t1=True)])
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Euler(), t0=step_ts[0],
-            t1=step_ts[-1], dt0=None, y0=state, args=(params, geom, fields), saveat=saveat,
+            t1=step_ts[-1], dt0=None, y0=state, args=(params, fixed), saveat=saveat,
             stepsize_controller=diffrax.StepTo(ts=step_ts), max_steps=n_steps,
             adjoint=diffrax.RecursiveCheckpointAdjoint(
                 checkpoints=max(1, math.isqrt(n_steps))),
@@ -158,25 +165,36 @@ def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method:
         return obs, jax.tree_util.tree_map(lambda a: a[-1], final)
 
     def chunk_scan(params, geom, state, t0, dt):
-        fields = network.with_conductances(
-            config, params, network.prepare_fields(config, params, geom), state)
-
-        def one(s, _):
-            return step(params, geom, fields, s, dt), None
-
-        @jax.checkpoint
-        def sample(s, _):
-            s = jax.lax.scan(one, s, None, length=n_sub)[0]
-            return s, observe(params, geom, s)
-
-        final, obs = jax.lax.scan(sample, state, None, length=n_samples)
+        fixed: Carry = sim.pack(params, state, geom, box)
+        # The scan carries the state only; the chunk's fixed arrays stay outside it.
+        loop = Loop(lambda p, s, h: sim.step(p, fixed.with_state(s), h).state)
+        final, obs = rollout(loop, lambda p, s: observe(p, geom, s), params, state,
+                             n_samples, n_sub, dt)
         return obs, final
 
-    return jax.jit(chunk_diffrax if method == "diffrax" else chunk_scan)
+    return CompiledChunk(chunk_diffrax if method == "diffrax" else chunk_scan)
 
 
-def _time_step(config, params, dt, interval):
-    h_crit = network.critical_dt(config, params)
+class CompiledChunk:
+    """A jitted chunk ``(params, geom, state, t0, dt) -> (observations, final
+    state)``. ``traces`` counts how often it was traced (compiled): the counter is
+    a Python side effect, which runs only while tracing."""
+
+    def __init__(self, chunk):
+        self.traces = 0
+
+        def counted(params, geom, state, t0, dt):
+            self.traces += 1
+            return chunk(params, geom, state, t0, dt)
+
+        self._jitted = jax.jit(counted)
+
+    def __call__(self, params, geom, state, t0, dt):
+        return self._jitted(params, geom, state, t0, dt)
+
+
+def _time_step(config, params, dt, interval, dtype):
+    h_crit = critical_dt(config, params, dtype)
     if dt is None and h_crit is None:
         raise InputError("dt=None needs concrete params to find the stability limit; "
                          "give dt (s) when calling dshaft.run under jax.jit")
@@ -186,7 +204,7 @@ def _time_step(config, params, dt, interval):
         n_sub = max(1, math.ceil(interval / (SAFETY * h_crit) - 1e-9))
         return interval / n_sub, n_sub, h_crit
     checks.positive("dt", dt, "s")
-    network.check_dt(float(dt), h_crit)
+    check_dt(float(dt), h_crit)
     n_sub = max(1, int(round(interval / float(dt))))
     return float(dt), n_sub, h_crit
 
@@ -225,8 +243,10 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     checks.choice("method", method, ("diffrax", "scan"))
     checks.positive("sample_every", sample_every, "s")
     config = scene.config
+    dtype = working_dtype(dtype)
     probe_idx = tuple(int(i) for i in probe_nodes(config, probes))
-    dt_used, n_sub, h_crit = _time_step(config, scene.params, dt, float(sample_every))
+    dt_used, n_sub, h_crit = _time_step(config, scene.params, dt, float(sample_every),
+                                        dtype)
     if (duration is None) == (n_steps is None):
         raise InputError("give exactly one of duration (seconds) or n_steps")
     if n_steps is not None:
@@ -235,12 +255,13 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
         duration = int(n_steps) * dt_used
     checks.positive("duration", duration, "s")
     n_samples = max(1, math.ceil(float(duration) / (dt_used * n_sub) - 1e-9))
-    dtype = working_dtype(dtype)
+    sim = make_simulator(config, scene.params)
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.params)
-    state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), scene.state)
-    geom = network.device_geometry(config, dtype)
-    box = network.run_box(config, scene.params)
-    observe = make_observe(config, probe_idx)
+    state = sim.init(params, jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype),
+                                                    scene.state))
+    geom = device_geometry(config, dtype)
+    box = run_box(config, scene.params)
+    observe = make_observe(config, probe_idx, sim)
     records = [jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None],
                                       observe(params, geom, state))]
     dt_arr = jnp.asarray(dt_used, dtype)
@@ -270,11 +291,13 @@ def _result(scene, params, records, state, probe_idx, dt, h_crit, n_sub, interru
                          hydration=alpha[flat], position=positions[flat], state=state)
     energy = dict(obs["energy"])
     energy["boundary"] = energy["convected"] + energy["fixed"]
-    energy["balance_error"] = energy["stored"] - energy["generated"] - energy["boundary"]
+    energy["balance_error"] = (energy["stored"] - energy["generated"]
+                               - energy["boundary"])
     probes = {"temperature": obs["temperature"], "hydration": obs["hydration"],
               "points": positions[np.asarray(probe_idx, np.int64)]}
     return Result(times=obs["time"], receivers={}, energy=energy, final=final, dt=dt,
-                  critical_dt=float("nan") if h_crit is None else h_crit, scene=scene, receiver_nodes={}, probes=probes,
+                  critical_dt=float("nan") if h_crit is None else h_crit, scene=scene,
+                  receiver_nodes={}, probes=probes,
                   summary=summarize(config, obs, energy, positions, n_sub, dt),
                   interrupted=interrupted)
 

@@ -142,8 +142,9 @@ def isotropy_rate(direction, cells: int, spacing: float = 0.05, k: float = 2.0,
     dt = 0.5 / rate_ref / n_sub  # decay to exp(-0.5) in steps of ~h_crit/10
     res = dshaft.run(scene, duration=n_sub * dt, sample_every=n_sub * dt, dt=dt,
                      dtype=dtype)
-    t0 = np.asarray(scene.state.temperature)
+    # The projection in the run's precision (the initial field as the run saw it).
     t1 = np.asarray(res.final.state.temperature)
+    t0 = np.asarray(scene.state.temperature, t1.dtype)
     amplitude = float((t1 * t0).sum() / (t0 * t0).sum())
     return -math.log(amplitude) / (n_sub * dt), rate_ref
 
