@@ -20,6 +20,7 @@ with ``dshaft validate`` through the entry point ``calibration`` of the group
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -58,8 +59,11 @@ def time_of_flight_speed(fit: WaveSpeedFit, mode: str = "p", width: float = 48.0
     nodes = np.concatenate(layers)
     c_guess = fit.cp if mode == "p" else fit.cs
     duration = 2.9 * spec.width / c_guess
-    result = dshaft.run(scene, duration=duration, receivers={"velocity": nodes},
-                        sample_every=1, dtype=dtype)
+    with warnings.catch_warnings():
+        # A [111] specimen with shear springs is on the generic path by design.
+        warnings.simplefilter("ignore", dshaft.PerformanceWarning)
+        result = dshaft.run(scene, duration=duration, receivers={"velocity": nodes},
+                            sample_every=1, dtype=dtype)
     v = np.asarray(result.receivers["velocity"])[:, :, spec.component]
     times = np.asarray(result.times)
     arrivals, start = [], 0
