@@ -199,7 +199,8 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
     params, state = prepare(scene, dtype, sim)
     observe = observer(sim, config, spec, terms)
     dt_arr = jnp.asarray(dt_used, dtype)
-    records = [jax.tree_util.tree_map(lambda x: x[None], observe(params, state))]
+    # (jitted: observing eagerly would cost a tenth of a 1000-step run at 32k)
+    records = [jax.tree_util.tree_map(lambda x: x[None], jax.jit(observe)(params, state))]
     extra, steps_done = 0, 0
     chunks = [(size, every) for n_block, every in plan
               for size in _host_chunks(n_block, config.n_particles, every)]
@@ -251,13 +252,19 @@ def _blown_up(scene, sim, params, start, obs, records, dt_arr, dt_used, h_crit,
     )
 
 
+@functools.lru_cache(maxsize=64)
+def _stored_energy(sim: Simulator):
+    """Jitted ``(params, state) -> elastic energy`` of a simulator's states."""
+    return jax.jit(lambda params, state: sim.energies(params, state, ("elastic",))["elastic"])
+
+
 def _result(scene, sim, params, records, dt, h_crit, state: MechState, spec,
             interrupted) -> Result:
     config = scene.config
     obs = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *records)
     # The step leaves the stencil's bond energy to ``energies``: the final state
     # carries the full stored energy.
-    state = state._replace(elastic=sim.energies(params, state, ("elastic",))["elastic"])
+    state = state._replace(elastic=_stored_energy(sim)(params, state))
     final = FinalState(position=position(config, state), velocity=state.velocity,
                        displacement=state.displacement,
                        angular_velocity=state.angular_velocity,
