@@ -1,6 +1,6 @@
 """Small helpers every layer uses: the working dtype, casting, concrete values.
 
-A leaf module: it imports nothing from dshaft.
+A leaf module: it imports nothing from dshaft but the error types.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from dshaft.errors import InputError
 
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
 
@@ -27,14 +29,10 @@ def working_dtype(dtype=None):
         return jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
     if isinstance(dtype, str):
         if dtype not in DTYPES:
-            from dshaft.errors import InputError
-
             raise InputError(f"dtype={dtype!r} must be 'float32' or 'float64'")
         dtype = DTYPES[dtype]
     dtype = jnp.dtype(dtype)
     if dtype == jnp.float64 and not jax.config.jax_enable_x64:
-        from dshaft.errors import InputError
-
         raise InputError(
             "dtype=float64 needs jax_enable_x64: call "
             "jax.config.update('jax_enable_x64', True) before building arrays")

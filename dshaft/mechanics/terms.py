@@ -36,28 +36,30 @@ def scene_params(**values) -> dict:
     return out
 
 
+def _allowed(p: Param, n_particles: int, n_bonds: int) -> dict:
+    """shape -> its description, for the shapes ``p``'s schema entry allows."""
+    out = {(): "a scalar"}
+    if p.per_particle:
+        out[(n_particles,)] = f"({n_particles},) per particle"
+    if p.per_bond:
+        out[(n_bonds,)] = f"({n_bonds},) per bond"
+    return out
+
+
 def shape_allowed(name: str, shape: tuple, n_particles: int, n_bonds: int) -> bool:
     """Whether a parameter of this ``shape`` is allowed by its schema entry."""
     p = schema.schema(KIND).get(name)
-    if p is None or shape == ():
-        return True
-    return ((p.per_particle and shape == (n_particles,))
-            or (p.per_bond and shape == (n_bonds,)))
+    return p is None or tuple(shape) in _allowed(p, n_particles, n_bonds)
 
 
 def check_shapes(params: dict, n_particles: int, n_bonds: int) -> None:
     """InputError naming the first parameter whose array shape its schema entry
     does not allow, with the shapes it does allow."""
-    table = schema.schema(KIND)
-    for name, p in table.items():
+    for name, p in schema.schema(KIND).items():
         if name not in params:
             continue
+        allowed = _allowed(p, n_particles, n_bonds)
         shape = tuple(np.shape(params[name]))
-        if not shape_allowed(name, shape, n_particles, n_bonds):
-            allowed = ["a scalar"]
-            if p.per_particle:
-                allowed.append(f"({n_particles},) per particle")
-            if p.per_bond:
-                allowed.append(f"({n_bonds},) per bond")
+        if shape not in allowed:
             raise InputError(f"params[{name!r}] has shape {shape}; {name} ({p.doc}, "
-                             f"{p.unit}) must be {' or '.join(allowed)}")
+                             f"{p.unit}) must be {' or '.join(allowed.values())}")

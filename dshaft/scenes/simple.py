@@ -27,11 +27,6 @@ def _zeta(e: float) -> float:
     return float(damping_ratio_from_restitution(np.float64(e)))
 
 
-def _params(mass, kn, **values):
-    """The schema's parameters with this builder's values."""
-    return scene_params(mass=mass, kn=kn, **values)
-
-
 def _args(**kwargs):
     return tuple(sorted((k, repr(v)) for k, v in kwargs.items()))
 
@@ -71,7 +66,7 @@ def ball_stack(n_balls: int = 9, diameter: float = 1.0, mass: float = 1.5708,
         dashpots=restitution < 1.0,
         gravity=gravity > 0,
     )
-    params = _params(mass, kn, damping=_zeta(restitution), gravity=gravity)
+    params = scene_params(mass=mass, kn=kn, damping=_zeta(restitution), gravity=gravity)
     return Scene(config, params, initial_state(n, 0))
 
 
@@ -111,7 +106,7 @@ def ball_chain(n_balls: int = 100, spacing: float = 1.0, mass: float = 1.5708,
         dashpots=restitution < 1.0,
         lattice_spacing=float(spacing),
     )
-    params = _params(mass, kn, damping=_zeta(restitution))
+    params = scene_params(mass=mass, kn=kn, damping=_zeta(restitution))
     return Scene(config, params, initial_state(n, lat.n_bonds, velocity))
 
 
@@ -210,8 +205,8 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
         lattice_spacing=float(spacing),
         orientation=orientation,
     )
-    params = _params(
-        mass, kn, ks=ks, damping=_zeta(restitution),
+    params = scene_params(
+        mass=mass, kn=kn, ks=ks, damping=_zeta(restitution),
         friction=0.0 if friction is None else friction,
         eps_max=np.inf if eps_max is None else eps_max, gravity=gravity,
     )
@@ -266,8 +261,8 @@ def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: fl
         contact=contact,
         dashpots=restitution < 1.0,
     )
-    params = _params(mass, 0.0 if kn is None else kn, damping=zeta,
-                     youngs=youngs, poisson=poisson)
+    params = scene_params(mass=mass, kn=0.0 if kn is None else kn, damping=zeta,
+                          youngs=youngs, poisson=poisson)
     return Scene(config, params, initial_state(2, 0, vel))
 
 

@@ -18,12 +18,16 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib.figure import Figure
 
 DPI = 120
 
 
 def _axes(figsize: tuple[float, float], tight: bool = True):
+    # matplotlib is imported here, by the one function every figure goes through:
+    # at module level it cost 0.33 s at the start of every ``dshaft`` command, and
+    # only ``dshaft validate --plots`` draws.
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=figsize, layout="tight" if tight else None)
     return fig, fig.add_subplot()
 
