@@ -96,10 +96,9 @@ def _batch_program(specs, every, iterations: int, tol: float, max_log_step: floa
     return jax.jit(jax.vmap(member))
 
 
-def _steps_per_sample(specs, mass, theta0, c_nom) -> list[int]:
-    """Static steps per sample of each specimen, for every target's start with a
-    1.5x margin (the stiffnesses move during the fit)."""
-    kn0, ks0 = optim.stiffness_from_theta(theta0)
+def _steps_per_sample(specs, mass, kn0, ks0, c_nom) -> list[int]:
+    """Static steps per sample of each specimen, for every target's start
+    (stiffnesses ``kn0``, ``ks0``) with a 1.5x margin (they move during the fit)."""
     every = []
     for k, spec in enumerate(specs):
         dt_max = ws.stable_dt(spec, mass, kn0, ks0)
@@ -175,7 +174,7 @@ def fit_wave_speeds_batch(target_cp, target_cs, density, spacing: float = 0.05,
                                    mass * (tsv / spacing) ** 2)
     kn0, ks0 = optim.stiffness_from_theta(theta0)
     c_nom = np.stack([ws.nominal_speed(spec, mass, kn0, ks0) for spec in specs], 1)
-    every = _steps_per_sample(specs, mass, theta0, c_nom)
+    every = _steps_per_sample(specs, mass, kn0, ks0, c_nom)
     program = _batch_program(specs, every, iterations, float(tol), float(max_log_step))
     log_targets = np.log(np.stack([tp, tsv], 1))
     args = tuple(jnp.asarray(x, dtype) for x in (theta0, log_targets, mass, c_nom))

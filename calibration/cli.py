@@ -18,23 +18,13 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
-from typing import NamedTuple
 
 from calibration.db import CalibrationDB
 from calibration.fit import WaveSpeedFit, fit_wave_speeds
 from calibration.restitution import RestitutionFit, fit_restitution
 from calibration.targets import targets_from_material
 from dshaft.errors import InputError
-
-
-class Command(NamedTuple):
-    """A ``dshaft`` sub-command contributed by a package beside the core:
-    ``dshaft NAME ARGS...`` calls ``main(ARGS) -> exit status``."""
-
-    name: str
-    help: str
-    main: Callable[[list[str]], int]
+from dshaft.plugins import Command
 
 
 class _Parser(argparse.ArgumentParser):

@@ -40,6 +40,7 @@ from dshaft._util import concrete, working_dtype
 from dshaft.contacts.hertz import effective_moduli
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
+from dshaft.validation.reference import linear_contact_time
 
 STEPS_PER_CONTACT = 2000
 MAX_LOG_STEP = 1.0  # trust region in log zeta: at most a factor e per iteration
@@ -263,9 +264,7 @@ def fit_restitution(target: float, contact: str = "hertz", radius: float = 0.01,
     linear = contact == "linear"
     t_closed = None
     if linear:
-        m_star = 0.5 * float(scene.params["mass"])
-        c = 2.0 * closed * math.sqrt(m_star * kn)
-        t_closed = math.pi / math.sqrt(kn / m_star - (c / (2.0 * m_star)) ** 2)
+        t_closed = linear_contact_time(kn, float(scene.params["mass"]), closed)
     return RestitutionFit(
         damping=float(zeta), restitution=float(e), target=float(target),
         iterations=iteration, simulations=sims, contact_time=float(t_c),

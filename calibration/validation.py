@@ -20,7 +20,6 @@ with ``dshaft validate`` through the entry point ``calibration`` of the group
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -30,6 +29,7 @@ from calibration import wave_speed as ws
 from calibration.fit import WaveSpeedFit, fit_wave_speeds
 from calibration.restitution import fit_restitution
 from calibration.targets import targets_from_material
+from dshaft.mechanics.simulator import expected_path
 from dshaft.validation.case import Case, Producer, make_case
 
 
@@ -59,9 +59,7 @@ def time_of_flight_speed(fit: WaveSpeedFit, mode: str = "p", width: float = 48.0
     nodes = np.concatenate(layers)
     c_guess = fit.cp if mode == "p" else fit.cs
     duration = 2.9 * spec.width / c_guess
-    with warnings.catch_warnings():
-        # A [111] specimen with shear springs is on the generic path by design.
-        warnings.simplefilter("ignore", dshaft.PerformanceWarning)
+    with expected_path():  # a [111] specimen with shear springs: generic by design
         result = dshaft.run(scene, duration=duration, receivers={"velocity": nodes},
                             sample_every=1, dtype=dtype)
     v = np.asarray(result.receivers["velocity"])[:, :, spec.component]

@@ -49,7 +49,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import warnings
 from typing import NamedTuple
 
 import jax
@@ -61,7 +60,7 @@ from dshaft import params as schema
 from dshaft._util import cast, concrete, working_dtype
 from dshaft.errors import InputError
 from dshaft.mechanics import terms, timestep
-from dshaft.mechanics.simulator import PerformanceWarning, make_simulator
+from dshaft.mechanics.simulator import expected_path, make_simulator
 from dshaft.rollout import rollout
 
 DEFAULT_WIDTH = 24.0  # pulse width W in units of the spacing d
@@ -221,10 +220,9 @@ def speed_function(spec: Specimen, every: int):
     run covers ``N_SAMPLES * every`` steps, which should reach ``t_end`` (s).
     """
     config = spec.scene.config
-    with warnings.catch_warnings():
+    with expected_path():
         # The specimen is calibration's, not the user's: its path (generic with
         # shear springs) is expected and recorded on ``sim.backend``.
-        warnings.simplefilter("ignore", PerformanceWarning)
         sim = make_simulator(config, spec.scene.params)
     state0 = spec.scene.state
     idx = np.asarray(spec.layers[0] + spec.layers[1], np.int64)
@@ -237,12 +235,7 @@ def speed_function(spec: Specimen, every: int):
 
     def speed(params, dt, t_end):
         dtype = dt.dtype
-        state = jax.tree_util.tree_map(
-            lambda x: jnp.asarray(x, dtype) if np.issubdtype(np.asarray(x).dtype,
-                                                              np.floating) else x,
-            state0,
-        )
-        state = sim.init(params, state)
+        state = sim.init(params, cast(state0, dtype))
         _, record = rollout(sim, observe, params, state, N_SAMPLES, every, dt)
         times = dt * every * jnp.arange(1, N_SAMPLES + 1, dtype=dtype)
         taper_start = t_end - 0.125 * t_end

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from importlib.metadata import entry_points
 
 import jax
 
 import dshaft
+from dshaft import plugins
 from dshaft.bench import cli as bench_cli
 from dshaft.errors import InputError, SimulationError
 from dshaft.scenes.files import read_scene_file
@@ -27,8 +27,15 @@ COMMAND_GROUP = "dshaft.commands"
 
 
 def _plugins() -> dict:
-    """name -> command record of every installed package's command."""
-    return {cmd.name: cmd for cmd in (ep.load() for ep in entry_points(group=COMMAND_GROUP))}
+    """name -> ``plugins.Command`` of every installed package's command (one that
+    does not load is an error naming it)."""
+    commands = {}
+    for ep, cmd in plugins.load(COMMAND_GROUP):
+        if isinstance(cmd, Exception):
+            raise InputError(f"the command entry point {ep.name} = {ep.value!r} does "
+                             f"not load ({type(cmd).__name__}: {cmd})")
+        commands[cmd.name] = cmd
+    return commands
 
 
 class _Parser(argparse.ArgumentParser):

@@ -80,27 +80,46 @@ def rollout(loop, observe, params, state, n_samples: int, sample_every: int, dt,
     return (final, obs, inner) if keep_inner else (final, obs)
 
 
-class CompiledRollout:
-    """A jitted rollout for fixed sizes: ``(params, state, dt) -> (final state,
-    observations)``. ``traces`` counts how often it was traced (compiled), for the
-    compiles-once tests; ``lower`` lowers it like ``jax.jit``'s."""
+class CountedJit:
+    """``jax.jit(fn)`` that counts how often it was traced (compiled) in
+    ``traces``: the count is a Python side effect, which runs only while tracing.
+    For the compiles-once tests of every compiled loop."""
 
-    def __init__(self, loop, observe, n_samples: int, sample_every: int):
+    def __init__(self, fn):
         self.traces = 0
 
-        def run(params, state, dt):
-            self.traces += 1  # runs only while tracing
-            return rollout(loop, observe, params, state, n_samples, sample_every, dt,
-                           keep_inner=True)
+        def counted(*args):
+            self.traces += 1
+            return fn(*args)
 
-        self._jitted = jax.jit(run)
+        self._jitted = jax.jit(counted)
+
+    def __call__(self, *args):
+        return self._jitted(*args)
+
+    def lower(self, *args):
+        return self._jitted.lower(*args)
+
+
+class CompiledRollout:
+    """A jitted rollout for fixed sizes: ``(params, state, dt) -> (final state,
+    observations)``. ``traces`` counts how often it was traced (``CountedJit``);
+    ``lower`` lowers it like ``jax.jit``'s."""
+
+    def __init__(self, loop, observe, n_samples: int, sample_every: int):
+        self._fn = CountedJit(lambda params, state, dt: rollout(
+            loop, observe, params, state, n_samples, sample_every, dt, keep_inner=True))
+
+    @property
+    def traces(self) -> int:
+        return self._fn.traces
 
     def __call__(self, params, state, dt):
-        final, obs, _ = self._jitted(params, state, dt)
+        final, obs, _ = self._fn(params, state, dt)
         return final, obs
 
     def lower(self, params, state, dt):
-        return self._jitted.lower(params, state, dt)
+        return self._fn.lower(params, state, dt)
 
 
 @functools.lru_cache(maxsize=128)

@@ -67,7 +67,7 @@ def _fake_package(monkeypatch, producers, name="fake_dshaft_cases"):
     module.PRODUCERS = producers
     monkeypatch.setitem(sys.modules, name, module)
     ep = EntryPoint(name="fake", value=f"{name}:PRODUCERS", group=registry.GROUP)
-    monkeypatch.setattr(registry, "entry_points",
+    monkeypatch.setattr("importlib.metadata.entry_points",
                         lambda group: [ep, ep] if group == registry.GROUP else [])
 
 

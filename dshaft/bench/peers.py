@@ -18,7 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from dshaft.bench.timing import best_of
-from dshaft.bench.workloads import MASS
 from dshaft.scene import Scene
 
 
@@ -84,10 +83,9 @@ def jaxmd_peer(scene: Scene, steps: int, dt: float, dtype) -> float | str:
 
     init, apply = simulate.nve(energy, shift, dt=dt)
     r0 = jnp.asarray(scene.config.reference, dtype)
-    st = init(jax.random.PRNGKey(0), r0, mass=1.0, kT=0.0)
-    st = dataclasses.replace(
-        st, momentum=jnp.asarray(scene.state.velocity, dtype) * float(MASS)
-    )
+    mass = float(np.asarray(scene.params["mass"]))  # the scene's, as the other peers
+    st = init(jax.random.PRNGKey(0), r0, mass=mass, kT=0.0)
+    st = dataclasses.replace(st, momentum=jnp.asarray(scene.state.velocity, dtype) * mass)
     run = jax.jit(lambda s: jax.lax.fori_loop(0, steps, lambda _, x: apply(x), s))
     return best_of(run, (st,)).seconds
 

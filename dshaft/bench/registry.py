@@ -18,10 +18,10 @@ never imports them by name.
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
+from dshaft import plugins
 from dshaft.bench import (
     accuracy,
     comparison,
@@ -49,13 +49,12 @@ def installed() -> list[Section]:
     An entry point that does not load becomes a section that fails with the reason
     (it is declared, so it is meant to run: that is not a skip)."""
     found: list[Section] = []
-    eps = importlib.metadata.entry_points(group=GROUP)
-    for ep in sorted(eps, key=lambda e: e.name):
-        try:
-            found.extend(ep.load())
-        except Exception as exc:  # report the broken plugin, run the others
+    for ep, listed in plugins.load(GROUP):
+        if isinstance(listed, Exception):  # report the broken plugin, run the others
             found.append(Section(ep.name, f"{ep.name} (entry point {ep.value})",
-                                 _raiser(f"{type(exc).__name__}: {exc}")))
+                                 _raiser(f"{type(listed).__name__}: {listed}")))
+        else:
+            found.extend(listed)
     return found
 
 

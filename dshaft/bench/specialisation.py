@@ -9,7 +9,6 @@ what it switches on.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from collections.abc import Iterator
 
 import jax.numpy as jnp
@@ -18,7 +17,7 @@ from dshaft import scenes
 from dshaft.bench import thermal
 from dshaft.bench.timing import best_of
 from dshaft.bench.workloads import DT, SPACING, STIFFNESS, forward, with_random_velocity
-from dshaft.mechanics.simulator import PerformanceWarning
+from dshaft.mechanics.simulator import expected_path
 from dshaft.scene import Scene
 
 
@@ -37,9 +36,7 @@ def spec_scenes(cells: tuple[int, int, int]) -> Iterator[tuple[str, Scene, str]]
 
 
 def _row(name: str, scene: Scene, kernel: str, steps: int, repeats: int) -> dict:
-    with warnings.catch_warnings():
-        # Off the fast path on purpose: the row names the path it measured.
-        warnings.simplefilter("ignore", PerformanceWarning)
+    with expected_path():  # off the fast path on purpose: the row names its path
         fwd = forward(with_random_velocity(scene), jnp.float32, steps, kernel, DT)
     sec = best_of(fwd.compiled, fwd.args, repeats).seconds
     return {"scene": name, "path": fwd.backend.describe(), "step_ms": 1e3 * sec / steps}

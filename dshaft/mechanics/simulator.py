@@ -20,6 +20,7 @@ dispatches on the config's type.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import warnings
 from typing import Callable, NamedTuple
@@ -40,6 +41,16 @@ KERNELS = ("auto", "generic", "stencil")
 
 class PerformanceWarning(UserWarning):
     """A scene runs on a slower path than a user may expect (the reason is named)."""
+
+
+@contextlib.contextmanager
+def expected_path():
+    """Within this block a scene off the fast path raises no ``PerformanceWarning``:
+    for callers whose scenes are slow by design and who record ``sim.backend``
+    themselves (calibration's specimens, the bench's specialisation rows)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PerformanceWarning)
+        yield
 
 
 class Backend(NamedTuple):

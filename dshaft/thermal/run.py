@@ -28,7 +28,7 @@ from dshaft._util import concrete, working_dtype
 from dshaft.errors import InputError
 from dshaft.mechanics.simulator import Simulator, make_simulator
 from dshaft.result import HostLoop, Result, ThermalFinal
-from dshaft.rollout import Loop, rollout
+from dshaft.rollout import CountedJit, Loop, rollout
 from dshaft.thermal.config import device_geometry
 from dshaft.thermal.geometry import nearest_nodes
 from dshaft.thermal.step import Carry, check_dt, critical_dt, run_box
@@ -130,7 +130,7 @@ def make_observe(config, probe_idx: tuple, sim: Simulator):
 
 @functools.lru_cache(maxsize=64)
 def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method: str,
-                   box=None) -> "CompiledChunk":
+                   box=None) -> CountedJit:
     """chunk(params, geom, state, t0, dt) -> (observations, final state), jitted:
     ``n_samples`` samples of ``n_sub`` steps each, by ``method``.
 
@@ -172,25 +172,8 @@ def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method:
                              n_samples, n_sub, dt)
         return obs, final
 
-    return CompiledChunk(chunk_diffrax if method == "diffrax" else chunk_scan)
-
-
-class CompiledChunk:
-    """A jitted chunk ``(params, geom, state, t0, dt) -> (observations, final
-    state)``. ``traces`` counts how often it was traced (compiled): the counter is
-    a Python side effect, which runs only while tracing."""
-
-    def __init__(self, chunk):
-        self.traces = 0
-
-        def counted(params, geom, state, t0, dt):
-            self.traces += 1
-            return chunk(params, geom, state, t0, dt)
-
-        self._jitted = jax.jit(counted)
-
-    def __call__(self, params, geom, state, t0, dt):
-        return self._jitted(params, geom, state, t0, dt)
+    # (params, geom, state, t0, dt) -> (observations, final state), traces counted
+    return CountedJit(chunk_diffrax if method == "diffrax" else chunk_scan)
 
 
 def _time_step(config, params, dt, interval, dtype):
@@ -262,8 +245,10 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     geom = device_geometry(config, dtype)
     box = run_box(config, scene.params)
     observe = make_observe(config, probe_idx, sim)
+    # (jitted, as the mechanics driver's: eager, the first observation of a 5 cm
+    # shaft took 0.68 s)
     records = [jax.tree_util.tree_map(lambda x: jnp.asarray(x)[None],
-                                      observe(params, geom, state))]
+                                      jax.jit(observe)(params, geom, state))]
     dt_arr = jnp.asarray(dt_used, dtype)
     with HostLoop(progress, n_samples) as loop:
         for size in _chunks(n_samples, config.grid.node.size * n_sub):

@@ -65,6 +65,12 @@ def make_case(name: str, value: float, reference: float, unit: str, tolerance: f
 ProducerFn = Callable[[bool, "Path | None", Any], "list[Case]"]
 
 
+def matches(name: str, only: Sequence[str] | None) -> bool:
+    """Whether a case ``name`` starts with one of the ``only`` prefixes (every name
+    matches when ``only`` is empty)."""
+    return not only or any(name.startswith(o) for o in only)
+
+
 class Producer(NamedTuple):
     """A function making the cases ``names``: ``fn(fast, plots, dtype)``."""
 
@@ -79,7 +85,7 @@ class Producer(NamedTuple):
     def wanted(self, only: Sequence[str] | None) -> bool:
         """Whether any of its cases starts with one of the ``only`` prefixes (all
         producers are wanted when ``only`` is empty)."""
-        return not only or any(n.startswith(o) for n in self.names for o in only)
+        return any(matches(n, only) for n in self.names) if only else True
 
     def __call__(self, fast: bool, plots: Path | None, dtype: Any) -> list[Case]:
         return self.fn(fast, plots, dtype)

@@ -25,7 +25,7 @@ import numpy as np
 
 from dshaft._util import working_dtype
 from dshaft.validation import registry
-from dshaft.validation.case import Case, Producer
+from dshaft.validation.case import Case, Producer, matches
 
 HEADER = (f"{'case':32s} {'value':>14s} {'reference':>14s} {'unit':8s} "
           f"{'rel_error':>10s} {'tol':>9s}  result")
@@ -40,10 +40,6 @@ def row(case: Case) -> str:
     return (f"{case.name:32s} {case.value:14.6g} {case.reference:14.6g} "
             f"{case.unit:8s} {case.rel_error:10.3g} {case.tolerance:9.3g}  "
             f"{'pass' if case.passed else 'FAIL'}")
-
-
-def _selected(case: Case, only: Sequence[str] | None) -> bool:
-    return not only or any(case.name.startswith(o) for o in only)
 
 
 def chosen_producers(only: Sequence[str] | None = None) -> list[Producer]:
@@ -69,7 +65,7 @@ def run_cases(fast: bool = False, plots: str | Path | None = None,
     cases = []
     for k, producer in enumerate(producers, 1):
         start = time.perf_counter()
-        made = [c for c in producer(fast, plots, dtype) if _selected(c, only)]
+        made = [c for c in producer(fast, plots, dtype) if matches(c.name, only)]
         if report is not None:
             report(k, len(producers), producer, made, time.perf_counter() - start)
         cases.extend(made)

@@ -14,8 +14,7 @@ so that the core never imports them by name. ``Producer`` itself lives in the le
 
 from __future__ import annotations
 
-from importlib.metadata import entry_points
-
+from dshaft import plugins
 from dshaft.validation import contacts, mechanics, thermal
 from dshaft.validation.case import Producer
 
@@ -31,16 +30,13 @@ def installed() -> list[Producer]:
     An entry point that fails to import, or names something other than a list of
     ``Producer``, raises ImportError / TypeError naming it.
     """
-    found, seen = [], set()
-    for ep in sorted(entry_points(group=GROUP), key=lambda e: (e.name, e.value)):
-        if ep.value in seen:
-            continue
-        seen.add(ep.value)
-        try:
-            listed = ep.load()
-        except ImportError as exc:
+    found = []
+    for ep, listed in plugins.load(GROUP):
+        if isinstance(listed, ImportError):
             raise ImportError(f"entry point {ep.name} = {ep.value!r} in group "
-                              f"{GROUP!r} does not import: {exc}") from exc
+                              f"{GROUP!r} does not import: {listed}") from listed
+        if isinstance(listed, Exception):
+            raise listed
         if not all(isinstance(p, Producer) for p in listed):
             raise TypeError(f"entry point {ep.name} = {ep.value!r} in group {GROUP!r} "
                             "must be a list of dshaft.validation.case.Producer")
