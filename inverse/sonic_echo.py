@@ -56,6 +56,7 @@ SCAN_STEP = 0.25  # m, the depths tried for a new defect
 SCAN_THICKNESS = 0.5
 SCAN_RATIOS = (0.8, 1.25)
 DRAWS = 4000
+BATCH = 32  # objective evaluations are batched in multiples of this
 # A toe reflecting less than this (toe impedance ratio above ~0.8) is not seen.
 TOE_SEEN = 0.8
 
@@ -154,8 +155,17 @@ class Fit:
             bar.update()
         bar.close()
 
+    def values(self, thetas, order: int) -> np.ndarray:
+        """The objective of each row of ``thetas``; the rows are padded to a
+        multiple of ``BATCH`` so that every batch runs one compiled shape."""
+        thetas = np.asarray(thetas)
+        n = thetas.shape[0]
+        pad = (-n) % BATCH
+        rows = np.concatenate([thetas, np.repeat(thetas[-1:], pad, axis=0)])
+        return np.asarray(self.objective(jnp.asarray(rows), self.mask(order), 0.0))[:n]
+
     def _best(self, thetas, order):
-        values = np.asarray(self.objective(thetas, self.mask(order), 0.0))
+        values = self.values(thetas, order)
         return np.asarray(thetas)[int(np.nanargmin(values))]
 
     def _order0(self):
@@ -189,7 +199,7 @@ class Fit:
         base = self.thetas[-1]
         rows, tops = self._candidates(base, k)
         mask = self.mask(k)
-        values = np.asarray(self.objective(jnp.asarray(rows), mask, 0.0))
+        values = self.values(rows, k)
         chosen = []
         for i in np.argsort(values):
             if all(abs(tops[i] - tops[j]) >= 1.0 for j in chosen):
@@ -205,8 +215,7 @@ class Fit:
         previous = np.array(base)
         previous[self.layout.defect_index(k - 1)] = rows[chosen[0]][
             self.layout.defect_index(k - 1)]
-        values = np.asarray(self.objective(jnp.stack([jnp.asarray(polished),
-                                                      jnp.asarray(previous)]), mask, 0.0))
+        values = self.values(np.stack([polished, previous]), k)
         return polished if values[0] <= values[1] else previous
 
     # --- posterior, verdict, report ------------------------------------------------
