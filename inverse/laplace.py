@@ -1,11 +1,16 @@
 """The Gauss-Newton/Laplace posterior at an optimum, and its evidence.
 
-Residuals of a real record are not white: the noise is coloured, and what the
-model cannot reproduce (its coarse grid, the toe's spring, the soil's layering)
-leaves structured misfit. Each sensor's residual ``r`` (over its noise) is taken
-as ``n / tau`` independent samples of variance ``v = mean(r^2)``, with ``tau`` the
-integrated autocorrelation time of ``r`` (in samples; Sokal's window: the
-smallest M with M >= 5 tau(M)). With ``v`` profiled out, the log-likelihood is
+Residuals of a real record are neither white nor stationary: the noise is
+coloured, and what the model cannot reproduce (its coarse grid, the pulse's
+exact shape, the toe's spring, the soil's layering) leaves structured misfit,
+largest under the first arrival. Each sensor's residual ``r`` (over its noise)
+is cut into blocks of a few pulse widths (``fitting.BLOCK``); a block's ``n``
+samples are taken as ``n / tau`` independent samples of variance ``v =
+mean(r^2)``, with ``tau`` the integrated autocorrelation time of ``r`` there (in
+samples; Sokal's window: the smallest M with M >= 5 tau(M)). Blocks keep the
+first arrival's model error from drowning a later echo that stands well above
+the noise of its own block. With each block's ``v`` profiled out, the
+log-likelihood is
 
     log L = sum_s -(n_s / (2 tau_s)) (log(2 pi v_s) + 1),
 
@@ -53,15 +58,17 @@ def correlation_time(r: np.ndarray) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class NoiseModel:
-    """Per residual segment (record x sensor): sample slices, variance ``v`` and
-    correlation time ``tau``."""
+    """Per residual block (of a record x sensor): sample slices and correlation
+    time ``tau`` (at most a quarter of the block); the variance ``v`` is each
+    fit's own."""
 
     slices: tuple
     tau: np.ndarray
 
     @classmethod
-    def from_residual(cls, r: np.ndarray, slices: tuple) -> "NoiseModel":
-        return cls(slices, np.array([correlation_time(r[s]) for s in slices]))
+    def from_residual(cls, r: np.ndarray, slices: tuple) -> NoiseModel:
+        return cls(slices, np.array([min(correlation_time(r[s]), r[s].size / 4.0)
+                                     for s in slices]))
 
     def weights(self, r: np.ndarray) -> np.ndarray:
         """(n,) per-sample weight 1/(v tau) of each segment, ``v`` from ``r``."""

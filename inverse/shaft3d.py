@@ -44,7 +44,7 @@ DRAWS = 2000
 
 def invert(records, prior, max_defects, sensor_radius, progress, seed, start_time,
            iterations: int = ITERATIONS, spacing: float | None = None):
-    from inverse.sonic_echo import Fit
+    from inverse.fitting import Fit
     fit = Fit(records, prior, max_defects, 6, 40)
     fit.run(progress)
     first = fit.report(0.0, seed)

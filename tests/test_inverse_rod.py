@@ -12,7 +12,7 @@ import pytest
 
 import dshaft
 from dshaft.scenes.pile_1d import pile_1d
-from inverse import problem, rod, sonic_echo, synthetic
+from inverse import fitting, problem, rod, synthetic
 from inverse.prior import ShaftPrior
 
 SOIL = (dshaft.SoilLayer(0.0, 7.0, 200.0, 1900.0, 0.3),)
@@ -85,7 +85,7 @@ def small_fit():
                             pulse_width=0.6e-3)
     rec = dataclasses.replace(synthetic.record(truth, seed=3, resolution=0.05),
                               force=None)
-    return sonic_echo.Fit([rec], ShaftPrior(6.0, 0.6, soil=SOIL), 1, 2, 5)
+    return fitting.Fit([rec], ShaftPrior(6.0, 0.6, soil=SOIL), 1, 2, 5)
 
 
 def test_misfit_gradient_matches_finite_differences(small_fit):
