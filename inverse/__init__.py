@@ -6,4 +6,11 @@ wave speed, with credible intervals.
 ``Report``.
 """
 
-from inverse.records import Record, load_record, from_blows, from_sensors, check_record, first_arrival  # noqa: F401
+from inverse.records import (  # noqa: F401
+    Record,
+    check_record,
+    first_arrival,
+    from_blows,
+    from_sensors,
+    load_record,
+)

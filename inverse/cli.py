@@ -28,8 +28,9 @@ import numpy as np
 
 from dshaft.errors import InputError
 from dshaft.plugins import Command
-from dshaft.scenes.piles import TOES
+from dshaft.scenes.piles import TOES, SoilLayer
 from inverse.prior import ShaftPrior
+from inverse.profile import REGULARISERS
 from inverse.records import load_record
 from inverse.sonic_echo import MODELS, invert
 
@@ -103,6 +104,14 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--length-range", type=_range("m"), metavar="LOW:HIGH",
                    help="range the length is sought in (default +-10 %%)")
     s.add_argument("--toe", choices=TOES, default="soil", help="expected support")
+    s.add_argument("--soil", type=_soil, metavar="TOP:BOTTOM:VS[,...]",
+                   help="soil layers from a log: depths (m below the head) and "
+                        "shear-wave speed (m/s), e.g. 0:6.5:180,6.5:25:260")
+    s.add_argument("--profile", choices=REGULARISERS, default=None,
+                   help="also fit an impedance profile on a grid of cells (total "
+                        "variation or smoothness regularised) for profile.png")
+    s.add_argument("--profile-weight", type=_positive(""), default=2.0,
+                   help="the profile's regularisation weight (default 2)")
     s.add_argument("--density", type=_positive("kg/m^3"), default=2400.0,
                    help="concrete density, kg/m^3")
     s.add_argument("--model", choices=MODELS, default="1d",
@@ -123,6 +132,19 @@ def _parser() -> argparse.ArgumentParser:
                    help="save the report (.json, .h5 or .hdf5)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def _soil(text: str) -> list:
+    """``TOP:BOTTOM:VS[,...]`` as ``dshaft.SoilLayer`` records."""
+    layers = []
+    for k, part in enumerate(text.split(",")):
+        try:
+            top, bottom, vs = (float(x) for x in part.split(":"))
+        except ValueError:
+            raise InputError(f"invert: --soil layer {k + 1} {part!r} must be "
+                             "TOP:BOTTOM:VS (m, m, m/s)") from None
+        layers.append(SoilLayer(top, bottom, vs))
+    return layers
 
 
 def _check_output(args) -> None:
@@ -180,11 +202,12 @@ def _sonic_echo(args) -> int:
                        wave_speed=args.wave_speed,
                        wave_speed_range=args.wave_speed_range,
                        length_range=args.length_range, toe=args.toe,
-                       density=args.density)
+                       density=args.density, soil=args.soil)
     records = _records(args)
     report = invert(records, shaft=prior, model=args.model,
                     max_defects=args.max_defects, progress=not args.no_progress,
-                    sensor_radius=args.sensor_radius)
+                    sensor_radius=args.sensor_radius, profile=args.profile,
+                    profile_weight=args.profile_weight)
     # With --json, stdout is the JSON object alone; where the files went goes to
     # stderr.
     notes = sys.stderr if args.json else sys.stdout

@@ -15,6 +15,7 @@ from inverse import laplace as lp
 from inverse import problem, rod
 from inverse.optimise import make_lbfgs, make_objective, make_polish
 from inverse.prior import ShaftPrior
+from inverse.problem import TOE_STIFFNESS_RANGE
 from inverse.records import check_record, first_arrival
 from inverse.report import Report, interval
 
@@ -27,11 +28,17 @@ SCAN_THICKNESS = 0.5
 SCAN_RATIOS = (0.8, 1.25)
 # The intact fit's scan: wave speeds over the prior's range, toe impedances.
 SCAN_SPEEDS = 48
-SCAN_TOES = (0.02, 0.1, 0.4)
+SCAN_TOES = (0.03, 0.1, 0.3, 0.8)
 DRAWS = 4000
 BATCH = 32  # objective evaluations are batched in multiples of this
-# The noise model's blocks, in pulse widths (``inverse.laplace``).
+# The noise model's blocks, in pulse widths, and its floor (``inverse.laplace``):
+# the rod against pile_1d at 2 cm on the true shaft (``tests/test_inverse_rod``)
+# differs by 2.6-3.5 % of the record's RMS overall and 8-13 % after the first
+# arrival, where a rock toe's spring and the soil's dispersion act.
 BLOCK = 4.0
+MODEL_ERROR = 0.05
+# The toe guard, in pulse lengths c T (``Fit``).
+TOE_GUARD = 0.25
 # A toe echo is seen when leaving it out raises the effective chi-square by more.
 TOE_CHI2 = 9.0
 
@@ -71,12 +78,17 @@ def prepare(records: list, prior: ShaftPrior):
 class Fit:
     """The fits of every order for one set of records (``invert``'s steps)."""
 
-    def __init__(self, records, prior, max_defects, starts, iterations):
+    def __init__(self, records, prior, max_defects, starts, iterations,
+                 toe_guard: bool = True):
         self.records, self.prior = records, prior
         self.max_defects, self.starts = max_defects, int(starts)
         self.data, self.grid = prepare(records, prior)
-        self.layout = problem.make_layout(prior, self.data, max(max_defects, 1))
         width = min(d.width for d in self.data)
+        # Within half a pulse length of the toe a defect's echo merges with the
+        # toe's, which the rod reproduces least well (``MODEL_ERROR``): a defect
+        # there would fit the toe's model error, so none is sought.
+        guard = TOE_GUARD * prior.wave_speed * width if toe_guard else 0.0
+        self.layout = problem.make_layout(prior, self.data, max(max_defects, 1), guard)
         dt = min(float(d.times[1] - d.times[0]) for d in self.data)
         half = int(math.ceil(1.5 * width / dt))
         self.smooth = 0.5 * width
@@ -158,7 +170,10 @@ class Fit:
         """(n, p) the order k - 1 optimum with a trial defect in slot k - 1."""
         shaft, _ = self.layout.unpack(jnp.asarray(base))
         length = float(shaft["length"])
-        tops = np.arange(problem.MIN_TOP, length - SCAN_THICKNESS, SCAN_STEP)
+        tops = np.arange(problem.MIN_TOP, length - self.layout.toe_guard -
+                         SCAN_THICKNESS, SCAN_STEP)
+        if not tops.size:
+            tops = np.array([problem.MIN_TOP])
         rows = []
         slot = self.layout.defect_index(k - 1)
         for top in tops:
@@ -199,6 +214,7 @@ class Fit:
                 start += n
         residuals = [np.asarray(self.residual(jnp.asarray(t), self.mask(k), 0.0))
                      for k, t in enumerate(self.thetas)]
+        signal = np.concatenate([(d.velocity / d.noise).T.reshape(-1) for d in self.data])
         jacobians = [np.asarray(self.jacobian(jnp.asarray(t), self.mask(k), 0.0))
                      for k, t in enumerate(self.thetas)]
         # The noise model is the chosen order's residual's, found self-consistently
@@ -206,7 +222,8 @@ class Fit:
         # that the verdict does not depend on how many orders were tried.
         reference, seen = len(self.thetas) - 1, []
         while True:
-            noise = lp.NoiseModel.from_residual(residuals[reference], tuple(slices))
+            noise = lp.NoiseModel.from_residual(residuals[reference], tuple(slices),
+                                                signal, MODEL_ERROR)
             out = [lp.laplace(t, r, j, self.layout.active(k), noise) for k, (t, r, j)
                    in enumerate(zip(self.thetas, residuals, jacobians))]
             chosen = int(np.argmax([p.log_evidence for p in out]))
@@ -244,6 +261,8 @@ class Fit:
         theta = np.array(post.mean)
         r = np.asarray(self.residual(jnp.asarray(theta), self.mask(order), 0.0))
         theta[k] = self.layout.shared["toe_ratio"].theta(1.0)
+        j = list(self.layout.shared).index("toe_stiffness")
+        theta[j] = self.layout.shared["toe_stiffness"].theta(TOE_STIFFNESS_RANGE[0])
         r_none = np.asarray(self.residual(jnp.asarray(theta), self.mask(order), 0.0))
         return float(np.sum(noise.weights(r) * (r_none**2 - r**2))) > TOE_CHI2
 
@@ -343,11 +362,9 @@ class Fit:
                         "toe", notes)
             return ("inconclusive", "no defect found, but no toe echo either", notes)
         factor = evidence[order] - evidence[0]
-        sure = [d for d in chosen["defects"]
-                if d["area_ratio"]["high"] < 1.0 or d["area_ratio"]["low"] > 1.0]
         notes.append(f"log Bayes factor of {order} defect(s) over none: {factor:.1f} "
                      f"(strong above {STRONG})")
-        if factor > STRONG and len(sure) == len(chosen["defects"]):
+        if factor > STRONG:
             where = ", ".join(f"{d['kind']} at {d['top']['value']:.2f} m"
                               for d in chosen["defects"])
             return "defect", f"impedance change(s): {where}", notes

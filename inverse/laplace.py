@@ -9,10 +9,14 @@ samples are taken as ``n / tau`` independent samples of variance ``v =
 mean(r^2)``, with ``tau`` the integrated autocorrelation time of ``r`` there (in
 samples; Sokal's window: the smallest M with M >= 5 tau(M)). Blocks keep the
 first arrival's model error from drowning a later echo that stands well above
-the noise of its own block. With each block's ``v`` profiled out, the
+the noise of its own block. A block's ``v`` is never taken below
+``(MODEL_ERROR x the record's RMS there)^2``: the rod reproduces a finer model's
+record to a few per cent of its local amplitude at best (``inverse.fitting``),
+and a residual of that size is model error, not an echo to be explained by a
+defect. With each block's ``v`` profiled out (above its floor), the
 log-likelihood is
 
-    log L = sum_s -(n_s / (2 tau_s)) (log(2 pi v_s) + 1),
+    log L = sum_b -(n_b / (2 tau_b)) (log(2 pi v_b) + mean(r_b^2) / v_b),
 
 its Gauss-Newton Hessian ``sum_s J_s^T J_s / (v_s tau_s)``, and with the normal
 prior of ``inverse.problem`` the Laplace evidence
@@ -64,25 +68,38 @@ class NoiseModel:
 
     slices: tuple
     tau: np.ndarray
+    floor: np.ndarray  # per block, the least variance: the model error's
 
     @classmethod
-    def from_residual(cls, r: np.ndarray, slices: tuple) -> NoiseModel:
-        return cls(slices, np.array([min(correlation_time(r[s]), r[s].size / 4.0)
-                                     for s in slices]))
+    def from_residual(cls, r: np.ndarray, slices: tuple, signal=None,
+                      model_error: float = 0.0) -> NoiseModel:
+        """Correlation times from the residual ``r``; with the record's own
+        ``signal`` (over its noise, like ``r``), each block's variance is at least
+        ``(model_error x its signal's RMS)^2``."""
+        tau = np.array([min(correlation_time(r[s]), r[s].size / 4.0) for s in slices])
+        floor = np.zeros(len(slices)) if signal is None else np.array(
+            [model_error**2 * np.mean(signal[s] ** 2) for s in slices])
+        return cls(slices, tau, floor)
+
+    def _variance(self, r, k, s) -> tuple[float, float]:
+        """(v, the block's mean square residual)."""
+        mean = max(float(np.mean(r[s] ** 2)), 1e-300)
+        return max(mean, float(self.floor[k])), mean
 
     def weights(self, r: np.ndarray) -> np.ndarray:
-        """(n,) per-sample weight 1/(v tau) of each segment, ``v`` from ``r``."""
+        """(n,) per-sample weight 1/(v tau) of each block, ``v`` from ``r``."""
         w = np.empty(r.size)
-        for s, tau in zip(self.slices, self.tau):
-            w[s] = 1.0 / (max(np.mean(r[s] ** 2), 1e-300) * tau)
+        for k, (s, tau) in enumerate(zip(self.slices, self.tau)):
+            w[s] = 1.0 / (self._variance(r, k, s)[0] * tau)
         return w
 
     def log_likelihood(self, r: np.ndarray) -> float:
+        """The blocks' Gaussian log-likelihood at their variances (each profiled
+        where above its floor)."""
         total = 0.0
-        for s, tau in zip(self.slices, self.tau):
-            n = r[s].size
-            v = max(np.mean(r[s] ** 2), 1e-300)
-            total -= n / (2.0 * tau) * (math.log(2.0 * math.pi * v) + 1.0)
+        for k, (s, tau) in enumerate(zip(self.slices, self.tau)):
+            v, mean = self._variance(r, k, s)
+            total -= r[s].size / (2.0 * tau) * (math.log(2.0 * math.pi * v) + mean / v)
         return total
 
 

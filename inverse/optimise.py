@@ -34,7 +34,7 @@ def make_lbfgs(objective, iterations: int):
     opt = optax.lbfgs()
 
     def one(theta, mask, smooth):
-        fun = lambda x: objective(x, mask, smooth)  # noqa: E731
+        fun = lambda x: objective(x, mask, smooth)
         value_and_grad = optax.value_and_grad_from_state(fun)
 
         def body(carry, _):

@@ -6,15 +6,21 @@ Unknowns (``Layout``), each a bounded transform of one unconstrained number
 
 - the shaft: ``wave_speed`` and ``length`` (the prior's ranges), the soil's
   ``shaft_stiffness`` and ``shaft_damping`` (scales of the prior soil's Novak
-  spring and dashpot, 1/4 to 4), and the toe's ``toe_ratio`` (its impedance over
-  the shaft's, ``inverse.rod``);
+  spring and dashpot, 1/4 to 4), the shear-wave speed of each prior layer
+  below the first relative to the first's (``soil_speed_j``; with a single prior
+  layer, of each of ``rod.SOIL_PARTS`` parts of the length, ``soil_part_j``,
+  1/2 to 2: a change of soil
+  reflects like a change of section, and a fit that could not move it would
+  report it as a defect), and the toe's ``toe_ratio`` (its impedance over the
+  shaft's) and ``toe_stiffness`` (its spring, ``inverse.rod``);
 - per record without a measured force, the hammer pulse ``sin(pi t/T)^p`` from
   ``onset``: its width ``T`` (0.6 to 1.6 of the first arrival's), shape ``p``
   (0.6 to 2.5) and onset (within half a width of the first arrival's); its scale
   is not an unknown: the least-squares scale of each sensor's column is solved in
   closed form (variable projection), so the fit never depends on the sensor's
   calibration;
-- per defect slot: ``top`` (from ``MIN_TOP`` to the length), ``thickness`` and
+- per defect slot: ``top`` (from ``MIN_TOP`` to ``toe_guard`` above the toe),
+  ``thickness`` and
   ``area_ratio`` (0.25 to 2: below one an impedance reduction, above a bulge).
 
 A fit of order k uses the first k of ``max_defects`` slots; the others are masked
@@ -42,11 +48,15 @@ MIN_TOP = 0.5
 THICKNESS_RANGE = (0.1, 3.0)
 AREA_RANGE = (0.25, 2.0)
 SCALE_RANGE = (0.25, 4.0)
-TOE_RANGE = (0.003, 2.0)
+LAYER_RANGE = (0.5, 2.0)
+TOE_RANGE = (0.02, 2.0)
+# The toe's spring over 2 pi rho c A / T: ~0.005 on soft soil, ~0.4 on rock.
+TOE_STIFFNESS_RANGE = (1e-3, 3.0)
 WIDTH_RANGE = (0.6, 1.6)  # of the first arrival's width
 SHAPE_RANGE = (0.6, 2.5)
 # Nominal toe impedance over the shaft's, by the prior's toe (starting values).
 TOE_START = {"soil": 0.06, "rock": 0.5, "free": 0.01}
+TOE_STIFFNESS_START = {"soil": 0.01, "rock": 0.3, "free": 0.002}
 
 
 def logit(x):
@@ -100,6 +110,7 @@ class Layout:
     pulses: tuple  # per record: dict name -> Bound (empty with a measured force)
     max_defects: int
     length_bound: Bound
+    toe_guard: float = 0.0  # m: defects start at least this far above the toe
     thickness: Bound = Bound(*THICKNESS_RANGE, log=True)
     area_ratio: Bound = Bound(*AREA_RANGE, log=True)
 
@@ -135,20 +146,24 @@ class Layout:
                 pulse[name] = bound.value(theta[k])
                 k += 1
             pulses.append(pulse)
+        for key, prefix in (("soil_speed", "soil_speed_"), ("soil_parts", "soil_part_")):
+            values = [shaft.pop(name) for name in list(shaft) if name.startswith(prefix)]
+            if values:
+                shaft[key] = [1.0] + values
         d = theta[k:].reshape(self.max_defects, 3)
         length = shaft["length"]
         thickness = self.thickness.value(d[:, 1])
-        top = MIN_TOP + (length - MIN_TOP) * jax.nn.sigmoid(d[:, 0])
+        top = MIN_TOP + (length - self.toe_guard - MIN_TOP) * jax.nn.sigmoid(d[:, 0])
         shaft["defects"] = {"top": top, "thickness": thickness,
                             "area_ratio": self.area_ratio.value(d[:, 2])}
         return shaft, pulses
 
     def top_theta(self, top: float, length: float) -> float:
-        x = (top - MIN_TOP) / (length - MIN_TOP)
+        x = (top - MIN_TOP) / (length - self.toe_guard - MIN_TOP)
         return logit(min(max(x, 1e-3), 1.0 - 1e-3))
 
 
-def make_layout(prior, data: list, max_defects: int) -> Layout:
+def make_layout(prior, data: list, max_defects: int, toe_guard: float = 0.0) -> Layout:
     length = Bound(*prior.length_range)
     shared = {
         "wave_speed": Bound(*prior.wave_speed_range),
@@ -157,6 +172,11 @@ def make_layout(prior, data: list, max_defects: int) -> Layout:
         "shaft_damping": Bound(*SCALE_RANGE, log=True),
         "toe_ratio": Bound(*TOE_RANGE, log=True),
     }
+    shared["toe_stiffness"] = Bound(*TOE_STIFFNESS_RANGE, log=True)
+    for j in range(1, len(prior.soil)):
+        shared[f"soil_speed_{j}"] = Bound(*LAYER_RANGE, log=True)
+    for j in range(1, rod.SOIL_PARTS if len(prior.soil) == 1 else 1):
+        shared[f"soil_part_{j}"] = Bound(*LAYER_RANGE, log=True)
     pulses = []
     for d in data:
         if d.force is not None:
@@ -168,7 +188,7 @@ def make_layout(prior, data: list, max_defects: int) -> Layout:
             "onset": Bound(d.onset - 0.5 * d.width, d.onset + 0.5 * d.width),
         })
     return Layout(shared=shared, pulses=tuple(pulses), max_defects=max_defects,
-                  length_bound=length)
+                  length_bound=length, toe_guard=float(toe_guard))
 
 
 def start(layout: Layout, prior, data: list, wave_speed: float) -> np.ndarray:
@@ -176,6 +196,8 @@ def start(layout: Layout, prior, data: list, wave_speed: float) -> np.ndarray:
     wave speed, the first arrivals' pulses."""
     values = {"wave_speed": wave_speed, "length": prior.length, "shaft_stiffness": 1.0,
               "shaft_damping": 1.0, "toe_ratio": TOE_START[prior.toe]}
+    values.update({name: 1.0 for name in layout.shared if name.startswith("soil_")})
+    values["toe_stiffness"] = TOE_STIFFNESS_START[prior.toe]
     theta = [b.theta(values[name]) for name, b in layout.shared.items()]
     for bounds, d in zip(layout.pulses, data):
         pulse = {"width": d.width, "shape": 1.0, "onset": d.onset}

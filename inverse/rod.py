@@ -57,6 +57,13 @@ DZ_RANGE = (0.04, 0.3)
 # at this step: its damping ratio is above one).
 TAIL = 16
 ABSORB = 0.6
+# Without a soil log (one prior layer), the soil is fitted in this many equal
+# parts of the length (``Grid.parts``).
+SOIL_PARTS = 4
+# The toe's edge over the defects' (a third of a segment): with the geometric-mean
+# bonds of ``arrays``, the drop to a column of 0.02 of the impedance raises the
+# highest frequency by about 5 %, inside ``SAFETY``.
+TOE_EDGE = 1.5
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -80,6 +87,14 @@ class Grid:
     radius: float
     density: float
     soil: tuple  # the prior's layers as dicts (top, bottom, shear_wave_speed, ...)
+    # Equal parts of the length, each with its own soil speed scale: a change of
+    # soil reflects like a change of section, and a fit of one uniform soil to a
+    # layered site reports the layering as defects. The parts are fractions of
+    # the fitted length, not depths, so that they keep the record a function of
+    # 2 L / c alone; a soil log's layers (in m) are fitted layer by layer instead.
+    parts: int = 1
+    pulse: float = 1e-3  # s, the pulse width the toe's stiffness is scaled by
+    nominal: float = 1.0  # m, the as-built length (the soil log's depths' scale)
 
     @property
     def area(self) -> float:
@@ -109,7 +124,9 @@ def make_grid(prior, pulse_width: float, duration: float) -> Grid:
     dt = SAFETY * dtau
     return Grid(dtau=dtau, n=n, dt=dt, n_steps=int(math.ceil(duration / dt)),
                 radius=0.5 * prior.diameter, density=float(prior.density),
-                soil=tuple(s.as_params() for s in prior.soil))
+                soil=tuple(s.as_params() for s in prior.soil),
+                parts=SOIL_PARTS if len(prior.soil) == 1 else 1,
+                pulse=float(pulse_width), nominal=float(prior.length))
 
 
 def tributary(n: int) -> np.ndarray:
@@ -122,8 +139,11 @@ def tributary(n: int) -> np.ndarray:
 def arrays(grid: Grid, shaft: dict):
     """(mass (n,), bond stiffness (n-1,), spring (n,), dashpot (n,)) of the rod for
     the physical numbers in ``shaft``: ``wave_speed``, ``length``,
-    ``shaft_stiffness`` and ``shaft_damping`` (scales of the prior soil's),
-    ``toe_ratio``, and ``defects``: ``top``, ``thickness``, ``area_ratio`` (arrays
+    ``shaft_stiffness`` and ``shaft_damping`` (scales of the soil's Novak spring
+    and dashpot), ``soil_speed`` (optional: per prior layer, a scale of its
+    shear-wave speed), ``soil_parts`` (optional: per ``Grid.parts``, a scale of
+    the shear-wave speed), ``toe_ratio``, ``toe_stiffness`` (optional: the toe
+    spring over ``2 pi rho c A / T``), and ``defects``: ``top``, ``thickness``, ``area_ratio`` (arrays
     of equal length, possibly empty)."""
     c, length = shaft["wave_speed"], shaft["length"]
     dz = c * grid.dtau
@@ -133,14 +153,29 @@ def arrays(grid: Grid, shaft: dict):
     z0 = grid.density * c * grid.area  # the nominal impedance rho c A
     youngs = grid.density * c**2
 
+    speeds = shaft.get("soil_speed", (1.0,) * len(grid.soil))
+    # The soil log's depths are read as fractions of the as-built length: a log's
+    # layer boundaries (uncertain themselves, their speeds more so) would
+    # otherwise pin the wave speed through the weak echoes of the soil, and pin
+    # it wrongly when the log's speeds are off.
+    stretch = length / grid.nominal
+    layers = [dict(s, top=s["top"] * stretch, bottom=s["bottom"] * stretch,
+                   shear_wave_speed=s["shear_wave_speed"] * k)
+              for s, k in zip(grid.soil, speeds)]
+    parts = shaft.get("soil_parts", (1.0,) * grid.parts)
+    cuts = [{"top": j * length / grid.parts, "bottom": (j + 1) * length / grid.parts}
+            for j in range(grid.parts)]
+
     def soil(z):
-        """(E Pa, rho kg/m^3, G Pa, rho Vs) of the prior soil at depths ``z``."""
-        weights = piles.layer_weights(z, grid.soil, dz / 4.0)
-        out = [sum(wk * f(s) for wk, s in zip(weights, grid.soil)) for f in (
+        """(E Pa, rho kg/m^3, G Pa, rho Vs) of the soil at depths ``z``."""
+        weights = piles.layer_weights(z, layers, dz / 4.0)
+        scale = sum(wk * k for wk, k in zip(piles.layer_weights(z, cuts, dz / 4.0),
+                                            parts))
+        out = [sum(wk * f(s) for wk, s in zip(weights, layers)) for f in (
             piles.soil_youngs, lambda s: s["density"],
             lambda s: s["density"] * s["shear_wave_speed"] ** 2,
             lambda s: s["density"] * s["shear_wave_speed"])]
-        return out
+        return out[0] * scale**2, out[1], out[2] * scale**2, out[3] * scale
 
     def section(z):
         """(stiffness, mass) of the section over the nominal concrete's, and the
@@ -154,13 +189,19 @@ def arrays(grid: Grid, shaft: dict):
             a = a + (r - 1.0) * b
             lost = lost + jnp.maximum(1.0 - r, 0.0) * b
         e_s, rho_s, _, _ = soil(z)
-        share = piles.sigmoid((length - z) / w)  # concrete, against the toe column
+        # Concrete against the toe column (``TOE_EDGE``).
+        share = piles.sigmoid((length - z) / (TOE_EDGE * w))
         below = (1.0 - share) * shaft["toe_ratio"]
         return (share * (a + lost * e_s / youngs) + below,
                 share * (a + lost * rho_s / grid.density) + below, share)
 
-    _, a_mass, share = section(depth)
-    a_stiff, _, _ = section(depth[:-1] + 0.5 * dz)
+    a_node, a_mass, share = section(depth)
+    # A bond's section is the geometric mean of its nodes': with the section at
+    # the bond's midpoint, a sharp drop leaves a light node on a stiff bond,
+    # whose frequency exceeds the uniform chain's (unstable at this step); with
+    # the geometric mean, Gershgorin's bound rises only by (q + 1/q + 2)/4 for a
+    # section ratio q^2 between neighbours.
+    a_stiff = jnp.sqrt(a_node[:-1] * a_node[1:])
     length_of = dz * jnp.asarray(tributary(grid.n))
     mass = z0 / c * a_mass * length_of
     stiffness = z0 / grid.dtau * a_stiff
@@ -168,6 +209,13 @@ def arrays(grid: Grid, shaft: dict):
     spring = shaft["shaft_stiffness"] * SHAFT_SPRING * g * length_of * share
     dashpot = (shaft["shaft_damping"] * 2.0 * math.pi * grid.radius * rho_vs *
                length_of * share)
+    # The toe's spring (Lysmer's analog has one; a rock toe's dominates at the
+    # pulse's frequencies), spread over the nodes at the toe by the concrete
+    # share's drop across each node's segment.
+    if "toe_stiffness" in shaft:
+        drop = (piles.sigmoid((length - depth + 0.5 * dz) / (TOE_EDGE * w)) -
+                piles.sigmoid((length - depth - 0.5 * dz) / (TOE_EDGE * w)))
+        spring = spring + shaft["toe_stiffness"] * z0 * 2.0 * math.pi / grid.pulse * drop
     ramp = np.clip(np.arange(grid.n) - (grid.n - TAIL - 1), 0, None) / TAIL
     dashpot = dashpot + mass * jnp.asarray(ABSORB / grid.dt * ramp**2)
     return mass, stiffness, spring, dashpot

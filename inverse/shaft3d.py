@@ -14,7 +14,8 @@ estimate (it sets the lattice, which is static) and its interval is the 1-D
 one. Steps: Levenberg-Marquardt on the Jacobian of the residual, one
 Newton steps with a Levenberg-Marquardt damping, the gradient by reverse mode
 through ``dshaft.run`` and the Hessian by forward differences of it (one gradient
-per unknown), for ``iterations`` steps; the Laplace posterior at the last, its
+per unknown) at the start, for ``iterations`` steps, then the Hessian again at
+the optimum; the Laplace posterior at the last, its
 data part scaled for the residual's correlation as in ``inverse.laplace``. The
 evidence by order is the 1-D fit's (a note says so). Only the first record is
 used.
@@ -39,6 +40,9 @@ from inverse.report import interval
 SPACINGS = 6  # lattice spacings across the diameter
 ITERATIONS = 4
 SAFETY = 0.9  # of the critical step at the fastest speed sought
+# Bond damping ratio: damps the coarse lattice's own highest modes, which an
+# undamped lattice rings with for the whole record (examples/sonic_echo_forward).
+DAMPING = 0.03
 DRAWS = 2000
 
 
@@ -60,9 +64,11 @@ def invert(records, prior, max_defects, sensor_radius, progress, seed, start_tim
         trial_cost, trial_grad = problem.value_and_grad(theta + step)
         if trial_cost < cost:
             theta, cost, grad, lam = theta + step, trial_cost, trial_grad, lam * 0.3
-            hessian = problem.hessian(theta, grad)
         else:
             lam *= 10.0
+    # The Hessian is taken once at the start (one gradient per unknown, the
+    # dearest part) and once at the optimum, for the posterior.
+    hessian = problem.hessian(theta, grad)
     return problem.report(theta, hessian, first, time.perf_counter() - start_time,
                           seed)
 
@@ -82,11 +88,15 @@ class Problem3D:
         best = self.first
         self.length = best.length["value"]
         self.spacing = self.spacing or prior.diameter / SPACINGS
-        self.radius = (self.sensor_radius if self.sensor_radius is not None
-                       else prior.diameter / 4.0)
+        radius = self.sensor_radius
+        if radius is not None and np.ndim(radius):
+            radius = float(np.ravel(radius)[0])
+        if radius is None and self.fit.records[0].sensor_radius is not None:
+            radius = float(self.fit.records[0].sensor_radius[0])
+        self.radius = radius if radius is not None else prior.diameter / 4.0
         self.kinds = [d["kind"] for d in best.defects]
         self.bounds = [Bound(*prior.wave_speed_range), None, Bound(0.5, 2.0, log=True)]
-        shaft, pulses = self.fit.layout.unpack(jnp.asarray(self.fit.thetas[self.order]))
+        _, pulses = self.fit.layout.unpack(jnp.asarray(self.fit.thetas[self.order]))
         pulse = pulses[0]
         width = float(pulse.get("width", self.fit.data[0].width))
         self.onset = float(pulse.get("onset", self.fit.data[0].onset))
@@ -115,8 +125,9 @@ class Problem3D:
                                                    0.2, prior.density),
                           soil=soil, defects=defects, toe=prior.toe,
                           hammer=dshaft.Hammer(pulse_width=self.values[1]),
-                          sensors=((self.radius, 0.0),), extent=3 * self.spacing,
-                          depth_below_toe=3 * self.spacing)
+                          sensors=((self.radius, 0.0),),
+                          extent=max(0.5 * prior.diameter, 4 * self.spacing),
+                          depth_below_toe=4 * self.spacing, damping=DAMPING)
 
     def _time_step(self):
         from dshaft.mechanics.timestep import critical_time_step

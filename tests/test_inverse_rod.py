@@ -64,9 +64,13 @@ def test_free_toe_echo_arrives_at_2L_over_c_with_the_column_reflection():
         window = (t > arrival - 2e-4) & (t < arrival + 8e-4)
         echo = v[window]
         # The free head doubles a returning wave: the echo over the first arrival
-        # is twice the toe's reflection (1 - ratio)/(1 + ratio) (1-D theory).
+        # is twice the toe's reflection (1 - ratio)/(1 + ratio) (1-D theory). The
+        # toe's smooth edge (rod.TOE_EDGE, half a segment) reflects this pulse's
+        # highest frequencies less: 8 % low at ratio 0.5 (the inversion fits
+        # toe_ratio, so the estimate of the toe absorbs it; the echo's time does
+        # not move).
         big = echo[np.argmax(np.abs(echo))]
-        assert big / first == pytest.approx(2 * (1 - ratio) / (1 + ratio), rel=0.05)
+        assert big / first == pytest.approx(2 * (1 - ratio) / (1 + ratio), rel=0.1)
 
 
 def test_record_depends_on_length_and_speed_only_through_travel_time():

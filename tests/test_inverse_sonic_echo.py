@@ -103,3 +103,20 @@ def test_prior_checks_its_ranges():
         ShaftPrior(9.0, 0.5, length_range=(10.0, 8.0))
     with pytest.raises(InputError, match="must be an inverse.ShaftPrior"):
         sonic_echo.invert(_record((), seed=1), {"length": 9.0})
+
+
+def test_two_hammers_are_inverted_jointly():
+    """Two records of one shaft, blows of different pulse widths: one joint fit
+    (one wave speed, length and defect set; a pulse per record)."""
+    truth = synthetic.Shaft("joint", 6.0, 0.4, 4000.0, soil=SOIL, defects=(
+        dshaft.Defect("neck", 2.5, 0.5, 0.6),), pulse_width=0.45e-3)
+    wide = dataclasses.replace(truth, pulse_width=0.7e-3)
+    records = [dataclasses.replace(synthetic.record(s, seed=k, resolution=0.05),
+                                   force=None) for k, s in enumerate((truth, wide))]
+    report = sonic_echo.invert(records, ShaftPrior(6.0, 0.4, soil=PRIOR_SOIL),
+                               max_defects=1, starts=3)
+    assert len(report.records) == 2
+    assert report.verdict == "defect", str(report)
+    (d,) = report.defects
+    assert d["top"]["value"] / report.length["value"] == pytest.approx(2.5 / 6.0,
+                                                                       abs=0.03)
