@@ -3,9 +3,11 @@ wave speed, with credible intervals.
 
 ``load_record`` reads a record (CSV or a dshaft result file) into a ``Record``;
 ``sonic_echo.invert(record, shaft=ShaftPrior(...))`` inverts it and returns a
-``Report``.
+``Report``; ``profile.impedance_profile`` fits impedance against depth.
 """
 
+from inverse import sonic_echo  # noqa: F401
+from inverse.prior import ShaftPrior  # noqa: F401
 from inverse.records import (  # noqa: F401
     Record,
     check_record,
@@ -14,3 +16,4 @@ from inverse.records import (  # noqa: F401
     from_sensors,
     load_record,
 )
+from inverse.report import Report  # noqa: F401

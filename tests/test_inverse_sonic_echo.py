@@ -105,9 +105,11 @@ def test_prior_checks_its_ranges():
         sonic_echo.invert(_record((), seed=1), {"length": 9.0})
 
 
+@pytest.mark.slow
 def test_two_hammers_are_inverted_jointly():
     """Two records of one shaft, blows of different pulse widths: one joint fit
-    (one wave speed, length and defect set; a pulse per record)."""
+    (one wave speed, length and defect set; a pulse per record). Slow (30 s):
+    the default suite's budget."""
     truth = synthetic.Shaft("joint", 6.0, 0.4, 4000.0, soil=SOIL, defects=(
         dshaft.Defect("neck", 2.5, 0.5, 0.6),), pulse_width=0.45e-3)
     wide = dataclasses.replace(truth, pulse_width=0.7e-3)
