@@ -98,7 +98,7 @@ class Fit:
         objective = make_objective(residual)
         self.objective = jax.jit(jax.vmap(objective, in_axes=(0, None, None)))
         self.lbfgs = make_lbfgs(objective, iterations)
-        self.polish, self.polish_many, self.jacobian = make_polish(residual)
+        self.polish_many, self.jacobian = make_polish(residual)
         self.thetas = []  # per order, the optimum
 
     def mask(self, order: int):
@@ -193,7 +193,8 @@ class Fit:
         thetas = self.polish_many(jnp.asarray(rows[chosen]), mask,
                                   jnp.asarray(self.layout.active(k)))
         polished = self._best(thetas, k)
-        # An order never fits worse than the one below it with its slot empty.
+        # An order never fits worse than the order below it with the best scanned
+        # defect added.
         previous = np.array(base)
         previous[self.layout.defect_index(k - 1)] = rows[chosen[0]][
             self.layout.defect_index(k - 1)]
@@ -202,16 +203,23 @@ class Fit:
 
     # --- posterior, verdict, report ------------------------------------------------
 
-    def posteriors(self):
+    def segments(self, blocks: bool = True) -> tuple:
+        """Slices of the residual vector: one per record x sensor, each cut into
+        blocks of ``BLOCK`` pulse widths when ``blocks``."""
         slices, start = [], 0
         for d in self.data:
             n = d.velocity.shape[0]
             block = max(int(BLOCK * d.width / float(d.times[1] - d.times[0])), 32)
             for _ in range(d.velocity.shape[1]):
-                edges = np.unique(np.r_[np.arange(0, n, block)[:-1], n]) if n > block \
-                    else np.array([0, n])
+                edges = np.array([0, n])
+                if blocks and n > block:
+                    edges = np.unique(np.r_[np.arange(0, n, block)[:-1], n])
                 slices += [slice(start + a, start + b) for a, b in zip(edges, edges[1:])]
                 start += n
+        return tuple(slices)
+
+    def posteriors(self):
+        slices = self.segments()
         residuals = [np.asarray(self.residual(jnp.asarray(t), self.mask(k), 0.0))
                      for k, t in enumerate(self.thetas)]
         signal = np.concatenate([(d.velocity / d.noise).T.reshape(-1) for d in self.data])
@@ -222,7 +230,7 @@ class Fit:
         # that the verdict does not depend on how many orders were tried.
         reference, seen = len(self.thetas) - 1, []
         while True:
-            noise = lp.NoiseModel.from_residual(residuals[reference], tuple(slices),
+            noise = lp.NoiseModel.from_residual(residuals[reference], slices,
                                                 signal, MODEL_ERROR)
             out = [lp.laplace(t, r, j, self.layout.active(k), noise) for k, (t, r, j)
                    in enumerate(zip(self.thetas, residuals, jacobians))]

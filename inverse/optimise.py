@@ -52,11 +52,10 @@ def make_lbfgs(objective, iterations: int):
 
 
 def make_polish(residual, steps: int = 30):
-    """``(polish, polish_many, jacobian)``: ``polish(theta, mask, active) ->
-    theta``, ``steps`` Levenberg-Marquardt steps on the residual and the prior
-    over the ``active`` entries only (the others held); ``polish_many`` the same
-    vmapped over rows of ``theta``; ``jacobian(theta, mask, smooth)`` the
-    residual's."""
+    """``(polish_many, jacobian)``: ``polish_many(thetas, mask, active) ->
+    thetas``, ``steps`` Levenberg-Marquardt steps from each row on the residual
+    and the prior over the ``active`` entries only (the others held);
+    ``jacobian(theta, mask, smooth)`` the residual's."""
     jac = jax.jacfwd(residual)
     prior = 1.0 / PRIOR_SD**2
 
@@ -85,4 +84,4 @@ def make_polish(residual, steps: int = 30):
         return theta
 
     many = jax.vmap(polish, in_axes=(0, None, None))
-    return jax.jit(polish), jax.jit(many), jax.jit(jac)
+    return jax.jit(many), jax.jit(jac)

@@ -10,8 +10,8 @@ laid end to end). Levenberg-Marquardt minimises
 
     0.5 sum_b |r_b|^2 / (v_b tau_b) + weight * sum_j phi(log r_j+1 - log r_j)
 
-with the data term weighted by the blockwise noise model of ``inverse.laplace``
-(taken from the intact fit's residual), ``phi(x) = sqrt(x^2 + eps^2)`` for
+with the data term weighted by ``inverse.laplace``'s noise model, one block per
+record and sensor (taken from the intact fit's residual), ``phi(x) = sqrt(x^2 + eps^2)`` for
 ``"tv"`` (sharp steps survive: a neck is a box) or ``x^2 / 2`` for ``"smooth"``,
 and the first cell tied to the nominal section by the same term. The band is the
 Gauss-Newton Laplace posterior's 5-95 % at each depth (marginal over the other
@@ -66,7 +66,7 @@ def impedance_profile(records, shaft, regulariser: str = "tv", weight: float = 2
     ratio = np.array([fit.layout.defect_index(j).start + 2 for j in range(tops.size)])
     mask = jnp.ones(tops.size)
     r0 = np.asarray(fit.residual(jnp.asarray(theta), mask, 0.0))
-    noise = lp.NoiseModel.from_residual(r0, _blocks(fit))
+    noise = lp.NoiseModel.from_residual(r0, fit.segments(blocks=False))
     scale = jnp.asarray(np.sqrt(noise.weights(r0)))
     total = _total(fit, mask, ratio, scale, regulariser, weight)
     free = np.r_[np.arange(fit.layout.n_shared), ratio]
@@ -102,16 +102,6 @@ def _cells(fit, theta0, layout0, tops, cell, length):
             fit.layout.top_theta(top, length), fit.layout.thickness.theta(cell),
             fit.layout.area_ratio.theta(1.0)]
     return theta
-
-
-def _blocks(fit) -> tuple:
-    slices, start = [], 0
-    for d in fit.data:
-        n = d.velocity.shape[0]
-        for _ in range(d.velocity.shape[1]):
-            slices.append(slice(start, start + n))
-            start += n
-    return tuple(slices)
 
 
 def _noise_vector(fit) -> np.ndarray:
