@@ -140,7 +140,7 @@ def test_critical_dt_is_the_bulk_limit():
 def test_make_simulator_gives_the_thermal_network():
     scene = dshaft.scenes.thermal_slab(spacing=0.2)
     sim = dshaft.make_simulator(scene.config, scene.params)
-    assert sim.backend == dshaft.Backend("thermal", "flat")
+    assert sim.backend == dshaft.Backend("thermal", "packed")
     assert sim.backend.reason == ""
     with pytest.raises(InputError, match="one kernel"):
         dshaft.make_simulator(scene.config, scene.params, kernel="stencil")

@@ -23,12 +23,14 @@ grid. A bond's two contributions are exact negatives in floating point (same G,
 negated difference), so the network conserves heat to summation round-off.
 
 The thermal grid is dense over the half-cell sites (``geometry``: node (i, j, k)
-with i + j + k even; the odd sites are holes with zero weight), not the hole-free
-four simple-cubic sub-lattices of ``sublattice.layout``: a neighbour is a shift by
-a half vector in one array here, a shift between two of four arrays there. Moving
-the thermal grid onto the sub-lattices would halve its memory and let it share the
-mechanics layout (what curing-stress coupling needs), but changes the summation
-order and hence the round-off of every figure; it is left for that work.
+with i + j + k even; the odd sites are holes with zero weight): ``conduction``,
+``conductances`` and ``bond_flow`` work on that layout (the scene's, and the
+reference the tests hold the packed kernels to). A compiled chunk computes on the
+four simple-cubic sub-lattices instead (``dshaft.thermal.packed``, no holes: half
+the memory traffic): ``sublattice_conductances`` and ``sublattice_flow`` form the
+same G and the same 12 terms per site in the same order, so the packed flow equals
+the dense one to round-off (an ulp where XLA contracts a product and a sum into
+one fused multiply-add in one program and not in the other).
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from dshaft.lattice import HALF_VECTORS, NEIGHBOUR_VECTORS, SQRT2
 from dshaft.lattice.sublattice import pad, read
 from dshaft.thermal.config import Geometry, plane_factors
 from dshaft.thermal.geometry import Grid
+from dshaft.thermal.packed import BACKWARD, FORWARD
 
 ORIGIN = (0, 0, 0)
 
@@ -54,9 +57,14 @@ def _plane_factor(planes, v):
     return f
 
 
-def bond_weights(grid: Grid, node, planes) -> list:
+def bond_weights(grid: Grid, node, planes, table=None) -> list:
     """The six (*shape) weights ``w`` of the bonds from each site along
-    ``HALF_VECTORS``: node * neighbour node * symmetry-plane factors."""
+    ``HALF_VECTORS``: the grid's bond table ``table`` (the device copy of
+    ``grid.bond_weight``, given for cut-cell grids, whose weights are face
+    fractions), else node * neighbour node * symmetry-plane factors (the staircase
+    table, formed from the small node and plane arrays)."""
+    if table is not None:
+        return [table[b] for b in range(len(HALF_VECTORS))]
     node_pad = pad(node, grid.periodic)
     return [node * read(node_pad, v) * _plane_factor(planes, v) for v in HALF_VECTORS]
 
@@ -67,17 +75,35 @@ def bond_factors(grid: Grid, geom: Geometry) -> jax.Array:
     # A Python float, so that the factors keep the dtype of ``geom`` (numpy's
     # float64 scalar would promote float32 arrays under jax_enable_x64).
     scale = float(2.0 * grid.spacing / (2.0 * SQRT2))
-    return jnp.stack([pad(w * scale, grid.periodic)
-                      for w in bond_weights(grid, geom.node, geom.planes)])
+    weights = bond_weights(grid, geom.node, geom.planes, geom.bond_weight)
+    return jnp.stack([pad(w * scale, grid.periodic) for w in weights])
 
 
 def neighbour_weights(grid: Grid) -> np.ndarray:
     """(12, *shape) bond weights along NEIGHBOUR_VECTORS as the network forms them
     (the bond from p along -h is the one held at p - h); for checks against the
     grid's own bond table ``grid.bond_weight``."""
-    w = bond_weights(grid, grid.node.astype(float), plane_factors(grid))
+    w = bond_weights(grid, grid.node.astype(float), plane_factors(grid),
+                     grid.bond_weight if grid.cut else None)
     back = [read(pad(wb, grid.periodic), -v) for wb, v in zip(w, HALF_VECTORS)]
     return np.stack([np.asarray(a) for a in w + back])
+
+
+def surface_conductance(h, area, depth, k):
+    """Convective conductance per site, W/K: ``h A`` on a staircase grid
+    (``depth`` None: the node on the surface); on a cut-cell one the film in series
+    with conduction over the node's signed depth ``delta`` (m) below the surface
+    (``dshaft.thermal.cut_cells``): ``h A / (1 + h delta / k)`` for a node inside,
+    and for one outside (its temperature the field extrapolated beyond the
+    surface, exactly ``h A / (1 - h |delta| / k)``) the first-order form
+    ``h A (1 + h |delta| / k)``, which is finite for any h (and matches the inner
+    form's value and slope at delta = 0). ``h`` W/(m^2 K), ``area`` m^2, ``k``
+    W/(m K) at the node."""
+    if depth is None:
+        return h * area
+    inside = jnp.maximum(depth, 0.0)
+    outside = jnp.maximum(-depth, 0.0)
+    return h * area * (1.0 + h * outside / k) / (1.0 + h * inside / k)
 
 
 def conductances(grid: Grid, bonds, k) -> jax.Array:
@@ -173,3 +199,37 @@ def conduction(grid: Grid, k, temperature, bonds, conductance=None,
     correction = bond_flow(jnp.stack(changes), t_sub, t_region)
     return jax.lax.dynamic_update_slice(
         flow, jax.lax.slice(flow, r_lo, r_hi) + correction, r_lo)
+
+
+def sublattice_conductances(bonds, k_pad, k) -> jax.Array:
+    """(6, 4, *cells) G of the bonds along HALF_VECTORS on the sub-lattices, W/K:
+    ``conductances`` in the packed layout. ``bonds``: (6, 4, *cells) bond factors;
+    ``k``: (4, *cells) W/(m K), ``k_pad`` the same padded by one cell (a finite
+    fill beyond the grid: those bonds' factors are 0)."""
+    out = []
+    for h in range(len(HALF_VECTORS)):
+        per_basis = []
+        for b in range(4):
+            other, delta = FORWARD[b][h]
+            k_q = read(k_pad[other], delta)
+            per_basis.append(bonds[h, b] * ((k[b] * k_q) / (k[b] + k_q)))
+        out.append(jnp.stack(per_basis))
+    return jnp.stack(out)
+
+
+def sublattice_flow(g_pad, t_pad, temperature) -> jax.Array:
+    """``bond_flow`` on the sub-lattices: (4, *cells) net flow, W, from the padded
+    (6, 4, ...) conductances and (4, ...) temperatures; per site the same 12 terms
+    as ``bond_flow`` in the same order (forward bonds, then backward ones)."""
+    out = []
+    for b in range(4):
+        t_b = temperature[b]
+        total = jnp.zeros_like(t_b)
+        for h, (other, delta) in enumerate(FORWARD[b]):
+            total = total + read(g_pad[h, b], ORIGIN) * (read(t_pad[other], delta)
+                                                         - t_b)
+        for h, (other, delta) in enumerate(BACKWARD[b]):
+            total = total + read(g_pad[h, other], delta) * (read(t_pad[other], delta)
+                                                            - t_b)
+        out.append(total)
+    return jnp.stack(out)

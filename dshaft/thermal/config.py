@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dshaft.scene import StaticArrays
+from dshaft.thermal.fraction import device_band
 from dshaft.thermal.geometry import Grid
 
 # The heat terms a thermal state accumulates, J (``ThermalState``).
@@ -38,15 +39,18 @@ class ThermalConfig(StaticArrays):
     grid: the domain (``geometry.Grid``). hydration: mix heat on (alpha-dependent k).
     van_breugel: rho c from van Breugel's c(alpha, T) (else params["rho_c"]).
     soil: soil material present (params soil_k, soil_rho_c). concrete: (*shape) float
-    static concrete fraction, used when ``radius_profile`` is False.
-    radius_profile: phi = sigmoid((R[layer] - r)/width) * shaft_layer, with
-    node_radius (m), layer (int), shaft_layer (float) arrays and width (m).
+    static concrete fraction (with a radius profile: at the nominal radius, and
+    exact outside the profile's band).
     air_times: (n,) s for a tabulated air temperature (empty = constant).
     reference_temperature: T_r of the equivalent age, degC.
     centre_nodes, surface_nodes: flat indices of (centre, surface) pairs whose
     difference the summary reports. peak_mask: nodes over which the peak is taken.
     symmetry_factor: how many copies of the modelled part make the whole body.
     dims: builder geometry as (name, value) pairs (for probes and cage_probes).
+    profile: the shaft's radius profile (``dshaft.thermal.fraction.Profile``: phi
+    of the band's nodes from params["radius"]), None for a static phi.
+    soil_layer: (*shape) int, the soil layer of each site (layered ground; empty:
+    one soil).
     """
 
     builder: str
@@ -56,11 +60,6 @@ class ThermalConfig(StaticArrays):
     van_breugel: bool
     soil: bool
     concrete: np.ndarray
-    radius_profile: bool
-    node_radius: np.ndarray
-    layer: np.ndarray
-    shaft_layer: np.ndarray
-    width: float
     air_times: np.ndarray
     reference_temperature: float
     centre_nodes: np.ndarray
@@ -68,6 +67,14 @@ class ThermalConfig(StaticArrays):
     peak_mask: np.ndarray
     symmetry_factor: float
     dims: tuple
+    profile: Any = None
+    soil_layer: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def radius_profile(self) -> bool:
+        """Whether phi follows params["radius"] (``profile``)."""
+        return self.profile is not None
 
     @property
     def n_particles(self) -> int:
@@ -107,8 +114,12 @@ class Geometry(NamedTuple):
 
     node: float node indicator. planes: per axis a (n_a,) factor, 1/2 on a symmetry
     layer. weight: node symmetry share. area: convective area, m^2. free: bool.
-    peak: bool, sites the summary's peak is taken over. concrete, node_radius,
-    layer, shaft_layer: the material arrays of ``ThermalConfig``.
+    peak: bool, sites the summary's peak is taken over. concrete: the static phi
+    of ``ThermalConfig``. bond_weight, air_depth: ``grid.bond_weight`` (6, *shape)
+    and ``grid.air_depth`` (m) of a cut-cell grid (``Grid.cut``), None on a
+    staircase one. band: the radius profile's band nodes
+    (``dshaft.thermal.fraction.Band``), soil_layer: (*shape) int soil layer per
+    site; None where the scene has none.
     """
 
     node: jax.Array
@@ -118,21 +129,26 @@ class Geometry(NamedTuple):
     free: jax.Array
     peak: jax.Array
     concrete: jax.Array
-    node_radius: jax.Array
-    layer: jax.Array
-    shaft_layer: jax.Array
+    bond_weight: Any = None
+    air_depth: Any = None
+    band: Any = None
+    soil_layer: Any = None
 
 
 def device_geometry(config: ThermalConfig, dtype) -> Geometry:
     """The config's static arrays on the device, floats in ``dtype``."""
     g = config.grid
+    band = config.profile
     return Geometry(jnp.asarray(g.node, dtype),
                     tuple(jnp.asarray(f, dtype) for f in plane_factors(g)),
                     jnp.asarray(g.weight, dtype), jnp.asarray(g.air_area, dtype),
                     jnp.asarray(g.node & ~g.fixed), jnp.asarray(config.peak_mask),
                     jnp.asarray(config.concrete, dtype),
-                    jnp.asarray(config.node_radius, dtype), jnp.asarray(config.layer),
-                    jnp.asarray(config.shaft_layer, dtype))
+                    *((jnp.asarray(g.bond_weight, dtype),
+                       jnp.asarray(g.air_depth, dtype)) if g.cut else (None, None)),
+                    band=None if band is None else device_band(band, dtype),
+                    soil_layer=(jnp.asarray(config.soil_layer)
+                                if config.soil_layer.size else None))
 
 
 def plane_factors(grid: Grid) -> list[np.ndarray]:

@@ -30,35 +30,15 @@ from dshaft.errors import InputError
 from dshaft.mechanics.simulator import Simulator, make_simulator
 from dshaft.result import HostLoop, Result, ThermalFinal
 from dshaft.rollout import CountedJit, Loop, rollout
+from dshaft.thermal import packed
+from dshaft.thermal import probes as probe_stencils
 from dshaft.thermal.config import device_geometry
-from dshaft.thermal.geometry import nearest_nodes
-from dshaft.thermal.step import Carry, check_dt, critical_dt, run_box
+from dshaft.thermal.materials import check_radius
+from dshaft.thermal.step import Carry, check_dt, critical_dt, make_increment, run_box
 
 SAFETY = 0.95  # default step as a fraction of the monotonicity limit
 LIMIT_PEAK_C = 70.0
 LIMIT_DIFFERENCE_C = 20.0
-
-
-def _domain(config):
-    """(inside_fn, reflect_fn) of the full body, for probe placement."""
-    geo = config.dim("geometry")
-    eps = 1e-9
-    if geo == "slab":
-        th, per = config.dim("thickness"), config.dim("period")
-        return (lambda p: (p[:, 2] >= -eps) & (p[:, 2] <= th + eps),
-                lambda p: np.stack([p[:, 0] % per, p[:, 1] % per, p[:, 2]], 1))
-    absxy = lambda p: np.stack([np.abs(p[:, 0]), np.abs(p[:, 1]), p[:, 2]], 1)
-    if geo == "cylinder":
-        r, length = config.dim("radius"), config.dim("length")
-        return (lambda p: (np.hypot(p[:, 0], p[:, 1]) <= r + eps) & (p[:, 2] >= -eps)
-                & (p[:, 2] <= length + eps), absxy)
-    if geo == "shaft":
-        hw, bottom = config.dim("half_width"), config.dim("bottom")
-        return (lambda p: (np.abs(p[:, 0]) <= hw + eps) & (np.abs(p[:, 1]) <= hw + eps)
-                & (p[:, 2] >= bottom - eps) & (p[:, 2] <= eps), absxy)
-    per = 2 * config.grid.unit
-    return (lambda p: np.ones(len(p), bool),
-            lambda p: np.stack([p[:, 0] % per, p[:, 1] % per, p[:, 2] % per], 1))
 
 
 def default_probe(config):
@@ -72,41 +52,70 @@ def default_probe(config):
     return [(0.0, 0.0, 0.0)]
 
 
+def probe_stencil(config, probes) -> probe_stencils.Stencil:
+    """The interpolation stencils of probe points (x, y, z) m of the whole body
+    (``None``: the scene's default probe), ``dshaft.thermal.probes.stencil``."""
+    points = default_probe(config) if probes is None else probes
+    return probe_stencils.stencil(config, points)
+
+
 def probe_nodes(config, probes) -> np.ndarray:
-    """Flat grid indices of the nodes nearest to probe points (x, y, z) m."""
-    points = np.asarray(default_probe(config) if probes is None else probes, float)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InputError(f"probes must be a list of (x, y, z) points, got shape "
-                         f"{points.shape}")
-    inside, reflect = _domain(config)
-    return nearest_nodes(config.grid, points, reflect, inside)
+    """Flat grid indices of the sites the probes read: the union of their
+    interpolation stencils, ascending (what a compiled chunk records)."""
+    return probe_stencil(config, probes).sites
 
 
-def cage_probes(scene, cables: int = 4, cover: float = 0.075, every: float = 0.3):
-    """TIP-like sensor layout (ASTM D7949): ``cables`` wires spaced evenly round the
-    cage at radius R - cover, a reading every ``every`` m from the head to the toe.
-    Returns (n, 3) points, m (shaft scenes: z from 0 down to -length; cylinders: z
-    from 0 up to length)."""
+def cage_probes(scene, cables: int | None = None, cover: float = 0.075,
+                every: float = 0.3, offset=(0.0, 0.0), angles=None):
+    """TIP-like sensor layout (ASTM D7949): thermal wires on the cage circle of
+    radius R - cover about the cage centre ``offset`` (dx, dy) m, at ``angles``
+    (degrees from +x) or, by default, ``cables`` (4) wires spaced evenly from
+    0 degrees; a reading every ``every`` m from the head to the toe. ``cables``
+    with ``angles`` must be their number. Returns (n, 3) points, m, depth-major
+    (shaft scenes: z from 0 down to -length; cylinders: z from 0 up to length).
+    A wire outside the nominal radius raises ``InputError``."""
     config = scene.config
     geo = config.dim("geometry")
     if geo not in ("shaft", "cylinder"):
         raise InputError("cage_probes needs a drilled_shaft or thermal_cylinder "
                          f"scene, not {config.builder}")
-    if int(cables) != cables or cables < 1:
-        raise InputError(f"cables={cables!r} must be a positive integer")
+    if cables is not None:
+        checks.scalars(cables=cables)
+        if int(cables) != cables or cables < 1:
+            raise InputError(f"cables={cables!r} must be a positive integer")
+    if angles is None:
+        n = 4 if cables is None else int(cables)
+        theta = 360.0 * np.arange(n) / n
+    else:
+        theta = np.atleast_1d(np.asarray(angles, float))
+        if theta.ndim != 1 or not np.all(np.isfinite(theta)):
+            raise InputError(f"angles={angles!r} must be a sequence of degrees")
+        if cables is not None and int(cables) != theta.size:
+            raise InputError(f"cables={cables!r} but {theta.size} angles are given")
+    offset = np.asarray(offset, float)
+    if offset.shape != (2,) or not np.all(np.isfinite(offset)):
+        raise InputError(f"offset={offset.tolist()!r} must be (dx, dy) in metres")
     radius, length = config.dim("radius"), config.dim("length")
     checks.in_range("cover", cover, 0.0, radius, high_open=True)
     checks.positive("every", every, "m")
+    a = np.radians(theta)
+    xy = offset + (radius - cover) * np.stack([np.cos(a), np.sin(a)], 1)
+    out = np.hypot(xy[:, 0], xy[:, 1]) > radius
+    if out.any():
+        k = int(np.argmax(out))
+        raise InputError(f"the wire at {theta[k]:g} deg of a cage offset by "
+                         f"({offset[0]:g}, {offset[1]:g}) m lies "
+                         f"{np.hypot(*xy[k]):.4g} m from the axis, outside the "
+                         f"radius {radius:g} m")
     depth = np.arange(0.0, length + 1e-9, every)
     z = -depth if geo == "shaft" else depth
-    angles = 2 * np.pi * np.arange(int(cables)) / int(cables)
-    r = radius - cover
-    return np.array([(r * np.cos(a), r * np.sin(a), zz) for zz in z for a in angles])
+    return np.array([(x, y, zz) for zz in z for x, y in xy])
 
 
 def make_observe(config, probe_idx: tuple, sim: Simulator):
-    """observe(params, geom, state) -> the probes, the field extremes and the heat
-    terms of the whole body (``sim.energies``)."""
+    """observe(params, geom, state) -> the fields at the sites ``probe_idx`` (flat
+    grid indices: the probes' stencil sites, ``probe_nodes``), the field extremes
+    and the heat terms of the whole body (``sim.energies``)."""
     idx = np.asarray(probe_idx, np.int64)
     centre, surface = config.centre_nodes, config.surface_nodes
 
@@ -141,34 +150,47 @@ def compiled_chunk(config, probe_idx: tuple, n_samples: int, n_sub: int, method:
     observe = make_observe(config, probe_idx, sim)
     n_steps = n_samples * n_sub
 
+    # The loop runs on the carry's own layout (the sub-lattices, ``step.Carry``);
+    # observations and the final state see the dense one (``sim.unpack``).
+    increment = make_increment(config, box)
+
     def chunk_diffrax(params, geom, state, t0, dt):
-        fixed = sim.pack(params, state, geom, box).with_state(None)
+        carry = sim.pack(params, state, geom, box)
+        fixed = carry.with_state(None)
 
         def vector_field(t, y, args):
-            inc = sim.forces(args[0], args[1].with_state(y), dt)
+            inc = increment(args[0], args[1].with_state(y), dt)
             return jax.tree_util.tree_map(lambda a: a / dt, inc)
 
-        def save(t, y, args):
-            return observe(args[0], args[1].geometry, y)
+        term = diffrax.ODETerm(vector_field)
 
-        step_ts = t0 + dt * jnp.arange(n_steps + 1, dtype=dt.dtype)
-        saveat = diffrax.SaveAt(subs=[
-            diffrax.SubSaveAt(ts=step_ts[n_sub::n_sub], fn=save),
-            diffrax.SubSaveAt(t1=True)])
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(vector_field), diffrax.Euler(), t0=step_ts[0],
-            t1=step_ts[-1], dt0=None, y0=state, args=(params, fixed), saveat=saveat,
-            stepsize_controller=diffrax.StepTo(ts=step_ts), max_steps=n_steps,
-            adjoint=diffrax.RecursiveCheckpointAdjoint(
-                checkpoints=max(1, math.isqrt(n_steps))),
-            throw=True)
-        obs, final = sol.ys
-        return obs, jax.tree_util.tree_map(lambda a: a[-1], final)
+        def sample(y, k):
+            # One solve per sample, saving its end only: with no dense output to
+            # interpolate, the step need not keep y0 and updates y in place (a
+            # SaveAt(ts) over the whole chunk copied the state every step).
+            step_ts = t0 + dt * (k * n_sub + jnp.arange(n_sub + 1)).astype(dt.dtype)
+            sol = diffrax.diffeqsolve(
+                term, diffrax.Euler(), t0=step_ts[0], t1=step_ts[-1], dt0=None, y0=y,
+                args=(params, fixed), saveat=diffrax.SaveAt(t1=True),
+                stepsize_controller=diffrax.StepTo(ts=step_ts), max_steps=n_sub,
+                adjoint=diffrax.RecursiveCheckpointAdjoint(
+                    checkpoints=max(1, math.isqrt(n_sub))),
+                throw=True)
+            y = jax.tree_util.tree_map(lambda a: a[-1], sol.ys)
+            return y, observe(params, geom, sim.unpack(params, fixed.with_state(y)))
+
+        # Under jax.grad keep only the sample boundaries (as ``rollout`` does).
+        final, obs = jax.lax.scan(jax.checkpoint(sample) if n_samples > 1 else sample,
+                                  carry.state, jnp.arange(n_samples))
+        return obs, sim.unpack(params, fixed.with_state(final))
 
     def chunk_scan(params, geom, state, t0, dt):
         fixed: Carry = sim.pack(params, state, geom, box)
-        # The scan carries the state only; the chunk's fixed arrays stay outside it.
-        loop = Loop(lambda p, s, h: sim.step(p, fixed.with_state(s), h).state)
+        # The scan carries the packed state only; the chunk's fixed arrays stay
+        # outside it.
+        loop = Loop(lambda p, s, h: sim.step(p, fixed.with_state(s), h).state,
+                    lambda p, s: fixed.state,
+                    lambda p, s: sim.unpack(p, fixed.with_state(s)))
         final, obs = rollout(loop, lambda p, s: observe(p, geom, s), params, state,
                              n_samples, n_sub, dt)
         return obs, final
@@ -193,9 +215,11 @@ def _time_step(config, params, dt, interval, dtype):
     return float(dt), n_sub, h_crit
 
 
-def _chunks(n_samples, work_per_sample, target=2e8, max_chunks=50):
-    """Host chunk sizes (in samples) of about ``target`` site-steps each; equal sizes
-    where a divisor allows, so that a run compiles its chunk once."""
+def _chunks(n_samples, work_per_sample, target=4e8, max_chunks=50):
+    """Host chunk sizes (in samples) of about ``target`` site-steps each (sites of
+    the sub-lattices a chunk computes on: about 3 s of this 2-core CPU, so that a
+    chunk's packing, a tenth of a second, stays a few per cent); equal sizes where
+    a divisor allows, so that a run compiles its chunk once."""
     per = max(1, int(target // max(work_per_sample, 1)))
     k0 = min(max_chunks, max(1, math.ceil(n_samples / per)))
     for k in range(k0, min(n_samples, 4 * k0) + 1):
@@ -217,8 +241,10 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     duration (s) or n_steps; dt (s), None = 0.95 x the monotonicity limit, shortened
     so that an integer number of steps fills ``sample_every`` (s, the recording
     interval; an interval shorter than that step records every step); probes:
-    (x, y, z) points in metres (nearest lattice node; points of the full body are
-    mirrored into the modelled quarter). ``output``: HDF5 path,
+    (x, y, z) points in metres of the whole body, the field interpolated there
+    (``dshaft.thermal.probes``: exact for linear fields; points are mirrored into
+    a modelled quarter). A radius profile outside its band, or not mirror-symmetric
+    in a quarter model, raises ``InputError`` (``materials.check_radius``). ``output``: HDF5 path,
     written at the end or on Ctrl-C. method: "diffrax" (default) or "scan".
     snapshots: write the node fields every that many seconds (rounded to whole
     steps) to ``snapshot_path`` or beside ``output`` (``dshaft.snapshots``).
@@ -231,7 +257,9 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
     checks.positive("sample_every", sample_every, "s")
     config = scene.config
     dtype = working_dtype(dtype)
-    probe_idx = tuple(int(i) for i in probe_nodes(config, probes))
+    check_radius(config, scene.params)
+    stencil = probe_stencil(config, probes)
+    probe_idx = tuple(int(i) for i in stencil.sites)
     dt_used, n_sub, h_crit = _time_step(config, scene.params, dt, float(sample_every),
                                         dtype)
     if (duration is None) == (n_steps is None):
@@ -256,7 +284,8 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
                                       jax.jit(observe)(params, geom, state))]
     dt_arr = jnp.asarray(dt_used, dtype)
     pieces = snapshot_io.split_chunks(
-        [(size, n_sub) for size in _chunks(n_samples, config.grid.node.size * n_sub)],
+        [(size, n_sub) for size in _chunks(
+            n_samples, 4 * math.prod(packed.cells(config.grid.shape)) * n_sub)],
         None if interval is None else max(1, round(interval / dt_used)))
     points = None if snap_path is None else config.grid.node_positions()
     with HostLoop(progress, n_samples) as loop, \
@@ -272,14 +301,14 @@ def run_thermal(scene, duration=None, n_steps=None, dt=None, probes=None,
             if snapshot:
                 snapshot_io.write_state(series, config, state)
             loop.update(size if keep else 0)
-    result = _result(scene, params, records, state, probe_idx, dt_used, h_crit,
+    result = _result(scene, params, records, state, stencil, dt_used, h_crit,
                      n_sub, loop.interrupted)
     if output is not None:
         result.save(output)
     return result
 
 
-def _result(scene, params, records, state, probe_idx, dt, h_crit, n_sub, interrupted):
+def _result(scene, params, records, state, stencil, dt, h_crit, n_sub, interrupted):
     config = scene.config
     obs = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *records)
     grid = config.grid
@@ -292,8 +321,10 @@ def _result(scene, params, records, state, probe_idx, dt, h_crit, n_sub, interru
     energy["boundary"] = energy["convected"] + energy["fixed"]
     energy["balance_error"] = (energy["stored"] - energy["generated"]
                                - energy["boundary"])
-    probes = {"temperature": obs["temperature"], "hydration": obs["hydration"],
-              "points": positions[np.asarray(probe_idx, np.int64)]}
+    # The chunks record the stencils' sites; the probes are their weighted sums.
+    probes = {"temperature": stencil.apply(obs["temperature"]),
+              "hydration": stencil.apply(obs["hydration"]),
+              "points": stencil.points}
     return Result(times=obs["time"], receivers={}, energy=energy, final=final, dt=dt,
                   critical_dt=float("nan") if h_crit is None else h_crit, scene=scene,
                   receiver_nodes={}, probes=probes,

@@ -290,3 +290,91 @@ def adiabatic_time_at_age(te_target: float = 24 * HOUR, t0: float = 20.0,
         x = 0.5 * (b - a) * nodes + 0.5 * (a + b)
         t += 0.5 * (b - a) * sum(w * dt_dte(xi) for w, xi in zip(weights, x))
     return t, temperature(te_target)
+
+
+def bessel_j(order: int, x) -> np.ndarray:
+    """Bessel function of the first kind ``J_n(x)`` (integer ``order`` n, real x),
+    from Bessel's integral ``J_n(x) = (1/pi) int_0^pi cos(n tau - x sin tau) dtau``
+    by the midpoint rule over the whole period (the integrand is smooth, periodic
+    and even, so the rule converges geometrically: 1e-15 with ``|x| + 40`` points)."""
+    x = np.asarray(x, float)
+    points = 40 + int(np.ceil(np.abs(x).max(initial=0.0)))
+    tau = np.pi * (np.arange(2 * points) + 0.5) / points  # midpoints over [0, 2 pi)
+    return np.cos(order * tau - x[..., None] * np.sin(tau)).mean(-1)
+
+
+def _bisect(fn, lo: float, hi: float, iterations: int = 100) -> float:
+    """A root of ``fn`` in [lo, hi], where it changes sign, by bisection."""
+    f_lo = fn(lo)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        f_mid = fn(mid)
+        if (f_mid < 0) == (f_lo < 0):
+            lo, f_lo = mid, f_mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def cylinder_eigenvalues(biot: float, count: int) -> np.ndarray:
+    """The first ``count`` positive roots of ``zeta J1(zeta) = Bi J0(zeta)``
+    (Incropera eq. 5.50c), Bi = h R / k > 0.
+
+    The n-th root lies between the (n-1)-th zero of J1 (0 for n = 1) and the n-th
+    zero of J0 (at most one root there, the zeros of J0 and J1 interlacing, about pi
+    apart), so a scan of ``f = zeta J1 - Bi J0`` at spacing pi/32 brackets each sign
+    change and bisection refines it.
+    """
+    def f(z):
+        return float(z * bessel_j(1, z) - biot * bessel_j(0, z))
+
+    grid = np.arange(0, 32 * (count + 2)) * (np.pi / 32)
+    grid[0] = 1e-12 * min(1.0, biot)  # f(0+) = -Bi < 0
+    values = grid * bessel_j(1, grid) - biot * bessel_j(0, grid)
+    starts = np.flatnonzero(np.signbit(values[:-1]) != np.signbit(values[1:]))
+    roots = [_bisect(f, grid[s], grid[s + 1]) for s in starts[:count]]
+    return np.asarray(roots)
+
+
+def cylinder_cooling(r_over_r: float, fourier: float, biot: float,
+                     terms: int = 60) -> float:
+    """``theta / theta_i`` in a long cylinder, initially uniform, cooling by
+    convection (Biot number ``biot`` = h R/k) at its side, at radius
+    ``r_over_r`` = r/R and Fourier number ``fourier`` = alpha t / R^2:
+    ``sum_n C_n exp(-zeta_n^2 Fo) J0(zeta_n r/R)``,
+    ``C_n = 2 J1(zeta_n) / (zeta_n (J0^2(zeta_n) + J1^2(zeta_n)))`` (Incropera,
+    Fundamentals of Heat and Mass Transfer, eq. 5.49-5.50), ``theta = T - T_inf``.
+    """
+    zeta = cylinder_eigenvalues(biot, terms)
+    j0, j1 = bessel_j(0, zeta), bessel_j(1, zeta)
+    c = 2.0 * j1 / (zeta * (j0**2 + j1**2))
+    return float(np.sum(c * np.exp(-zeta**2 * fourier) * bessel_j(0, zeta * r_over_r)))
+
+
+def cylinder_generation(r: float, t: float, radius: float, k: float, rho_c: float,
+                        q: float, h: float, terms: int = 60) -> float:
+    """Rise above the ambient (K) at radius ``r`` m and time ``t`` s of a long
+    cylinder of ``radius`` m that starts at the ambient temperature and generates
+    ``q`` W/m^3 from t = 0, with convection ``h`` W/(m^2 K) at its side
+    (``k`` W/(m K), ``rho_c`` J/(m^3 K)).
+
+    ``theta = theta_s(r) - sum_n a_n exp(-zeta_n^2 alpha t/R^2) J0(zeta_n r/R)``
+    with the steady rise ``theta_s = q (R^2 - r^2)/(4 k) + q R/(2 h)``, the roots
+    ``zeta_n`` of ``cylinder_eigenvalues(h R/k)`` and ``a_n`` the projection of
+    ``theta_s`` on ``J0(zeta_n r/R)`` (weight r): with ``theta_s = A - B r^2``,
+    ``int_0^R J0(l r) r dr = R J1/l``, ``int_0^R J0(l r) r^3 dr = R^3 J1/l - 2 R^2
+    J2/l^2`` (``J2 = 2 J1/x - J0``) and the norm ``(R^2/2)(J0^2 + J1^2)``, all at
+    ``x = l R = zeta_n``.
+    """
+    zeta = cylinder_eigenvalues(h * radius / k, terms)
+    j0, j1 = bessel_j(0, zeta), bessel_j(1, zeta)
+    j2 = 2.0 * j1 / zeta - j0
+    lam = zeta / radius
+    big_a = q * radius**2 / (4 * k) + q * radius / (2 * h)
+    big_b = q / (4 * k)
+    proj = (big_a * radius * j1 / lam
+            - big_b * (radius**3 * j1 / lam - 2 * radius**2 * j2 / lam**2))
+    a = proj / (0.5 * radius**2 * (j0**2 + j1**2))
+    steady = big_a - big_b * r**2
+    decay = np.exp(-zeta**2 * (k / rho_c) * t / radius**2)
+    return float(steady - np.sum(a * decay * bessel_j(0, lam * r)))

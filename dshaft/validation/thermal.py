@@ -14,10 +14,18 @@ previous run. Producers are ``fn(fast, plots, dtype)`` (``dshaft.validation.case
 - ``thermal_fcc_isotropy_100/_110/_111``: decay rate of a sinusoidal field against
   ``alpha |k|^2``.
 - ``thermal_energy_balance``: |stored - generated - boundary| / stored, default shaft.
+- ``thermal_cylinder_convection_fo02/_fo05/_fo10``: the centre of a long cylinder
+  cooling by convection (Bi = 5), theta/theta_i at Fo = 0.2, 0.5, 1, against the
+  Bessel series (``reference.cylinder_cooling``); ``thermal_cylinder_generation_*``
+  the same cylinder generating heat from the ambient (``cylinder_generation``); both
+  at 10 nodes per radius with cut cells (``dshaft.thermal.cut_cells``); the full run
+  adds ``..._r05/_r10/_r15/_r20``, the worst of the three errors per level (the
+  mesh-convergence table, staircase in the notes).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -26,6 +34,7 @@ import numpy as np
 import dshaft
 from dshaft.scenes.thermal import adiabatic_block, periodic_block
 from dshaft.thermal import hydration
+from dshaft.thermal.config import initial_state
 from dshaft.thermal.step import critical_dt
 from dshaft.validation import plots as draw
 from dshaft.validation import reference
@@ -201,6 +210,141 @@ def _shaft_plots(plots: Path, scene, res, dtype):
             ["centre - surface at z = -5 m"], "time (h)", "difference (C)", hline=20.0)
 
 
+# --- cylinders: curved convective surfaces (cut cells, issue 12) ------------------
+
+# A slice of a long cylinder (two lattice layers between insulated symmetry planes:
+# the 2-D radial problem), Biot number 5 (h = 20 W/(m^2 K)), where the staircase
+# is off by 3 % at 10 nodes per radius.
+CYLINDER = {"radius": 0.5, "conductivity": 2.0, "density": 2400.0,
+            "specific_heat": 1000.0}
+CYLINDER_BIOT = 5.0
+CYLINDER_HEAT = 1000.0  # W/m^3, the generation case
+CYLINDER_SAMPLE_FO = 0.1  # the runs record every 0.1 in Fourier number
+CYLINDER_FOURIER = (0.2, 0.5, 1.0)  # the cases (multiples of the sampling)
+CYLINDER_LEVELS = (5, 10, 15, 20)  # nodes per radius R/d of the convergence table
+# Explicit Euler's O(dt) error (about -0.5 % at Fo = 1 at the full limit, the
+# boundary cells setting the limit) kept below the spatial one under study.
+CYLINDER_DT_FRACTION = 0.1
+
+
+def cylinder_centre(per_radius: float, surface: str = "cut", *,
+                    dtype) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per problem, (Fourier numbers, lattice, exact) centre rise ``theta = T -
+    T_inf`` of the ``CYLINDER`` slice every ``CYLINDER_SAMPLE_FO`` from Fo = 0 to 1.
+
+    Problems: "convection", from ``theta_i`` = 1 K, cooling at Bi =
+    ``CYLINDER_BIOT`` (``reference.cylinder_cooling``); "generation", from the
+    ambient, ``CYLINDER_HEAT`` W/m^3 from t = 0 (``reference.cylinder_generation``);
+    one scene (one compiled step) for both. Spacing ``d = R / per_radius``;
+    ``surface``: "cut" or "staircase"; the time step ``CYLINDER_DT_FRACTION`` of the
+    stability limit.
+    """
+    radius, k = CYLINDER["radius"], CYLINDER["conductivity"]
+    rho_c = CYLINDER["density"] * CYLINDER["specific_heat"]
+    h = CYLINDER_BIOT * k / radius
+    d = radius / per_radius
+    scene = dshaft.scenes.thermal_cylinder(
+        length=d / math.sqrt(2), spacing=d, h_conv=h, surface=surface,
+        ambient_temperature=0.0, initial_temperature=1.0, **CYLINDER)
+    every = CYLINDER_SAMPLE_FO * radius**2 * rho_c / k
+    count = round(1.0 / CYLINDER_SAMPLE_FO)
+    fourier = np.arange(count + 1) * CYLINDER_SAMPLE_FO
+    out = {}
+    for problem in ("convection", "generation"):
+        cooling = problem == "convection"
+        if not cooling:
+            scene = dataclasses.replace(
+                scene.with_params(heat_rate=CYLINDER_HEAT),
+                state=initial_state(scene.config.grid.shape, 0.0))
+        limit = critical_dt(scene.config, scene.params, dtype)
+        dt = every / math.ceil(every / (CYLINDER_DT_FRACTION * limit))
+        res = dshaft.run(scene, duration=count * every, sample_every=every, dt=dt,
+                         probes=[(0.0, 0.0, 0.0)], dtype=dtype)
+        exact = [reference.cylinder_cooling(0.0, fo, CYLINDER_BIOT) if cooling else
+                 reference.cylinder_generation(0.0, fo / CYLINDER_SAMPLE_FO * every,
+                                               radius, k, rho_c, CYLINDER_HEAT, h)
+                 for fo in fourier[1:]]
+        out[problem] = (fourier, np.asarray(res.probes["temperature"], float)[:, 0],
+                        np.concatenate([[1.0 if cooling else 0.0], exact]))
+    return out
+
+
+def _at(fourier, values, targets=CYLINDER_FOURIER):
+    return np.asarray([values[int(np.argmin(np.abs(fourier - f)))] for f in targets])
+
+
+def cylinder_errors(per_radius: float, surface: str = "cut", *,
+                    dtype) -> dict[str, np.ndarray]:
+    """Per problem, ``theta_lattice / theta_exact - 1`` at the centre at
+    ``CYLINDER_FOURIER`` (``cylinder_centre``)."""
+    return {problem: _at(fourier, lattice) / _at(fourier, exact) - 1.0
+            for problem, (fourier, lattice, exact)
+            in cylinder_centre(per_radius, surface, dtype=dtype).items()}
+
+
+def cylinder_cases(fast: bool, plots: Path | None, dtype) -> list[Case]:
+    """Cooling by convection and uniform generation in a long cylinder: the centre
+    against the exact series at 10 nodes per radius with cut cells; the full run
+    adds the mesh-convergence table (``CYLINDER_LEVELS``, cut cells and staircase)
+    and the staircase's error in the notes."""
+    cases = []
+    table = {"convection": [], "generation": []}
+    for level in (10,) if fast else CYLINDER_LEVELS:
+        cut = cylinder_centre(level, dtype=dtype)
+        stair = None if fast else cylinder_centre(level, "staircase", dtype=dtype)
+        for problem, (fourier, lattice, exact) in cut.items():
+            err = _at(fourier, lattice) / _at(fourier, exact) - 1.0
+            stair_err = (None if stair is None else
+                         _at(fourier, stair[problem][1]) / _at(fourier, exact) - 1.0)
+            table[problem].append((level, err, stair_err))
+            if level == 10:
+                cases += _cylinder_level_cases(problem, fourier, lattice, exact,
+                                               stair_err)
+            if level == 10 and plots:
+                curves = [lattice, exact] + ([] if stair is None else
+                                             [stair[problem][1]])
+                draw.xy(plots / f"thermal_cylinder_{problem}.png", fourier, curves,
+                        ["cut cells", "exact", "staircase"][:len(curves)],
+                        "Fourier number alpha t / R^2",
+                        f"centre theta ({'1' if problem == 'convection' else 'K'}), "
+                        "R/d = 10")
+    if not fast:
+        for problem, rows in table.items():
+            for level, err, stair_err in rows:
+                worst, stair_worst = np.abs(err).max(), np.abs(stair_err).max()
+                cases.append(make_case(
+                    f"thermal_cylinder_{problem}_r{level:02d}", worst, 0.0, "1",
+                    5e-3 if level >= 10 else 1.5e-2, rel_error=worst,
+                    note=f"max |error| at Fo {CYLINDER_FOURIER}, R/d = {level}: cut "
+                         f"cells {100 * worst:.3f} %, staircase "
+                         f"{100 * stair_worst:.3f} %"))
+            if plots:
+                draw.xy(plots / f"thermal_cylinder_{problem}_convergence.png",
+                        np.asarray([r[0] for r in rows], float),
+                        [100 * np.asarray([np.abs(r[1]).max() for r in rows]),
+                         100 * np.asarray([np.abs(r[2]).max() for r in rows])],
+                        ["cut cells", "staircase"], "nodes per radius R/d",
+                        "max centre error (%)")
+    return cases
+
+
+def _cylinder_level_cases(problem, fourier, lattice, exact, stair_err) -> list[Case]:
+    """The cases at 10 nodes per radius: the centre at each ``CYLINDER_FOURIER``."""
+    unit = "1" if problem == "convection" else "K"
+    cases = []
+    for i, (fo, value, ref) in enumerate(zip(CYLINDER_FOURIER, _at(fourier, lattice),
+                                             _at(fourier, exact))):
+        stair = ("" if stair_err is None else
+                 f"; staircase {100 * stair_err[i]:+.2f} %")
+        cases.append(make_case(
+            f"thermal_cylinder_{problem}_fo{round(10 * fo):02d}", value, ref, unit,
+            5e-3, note=f"Bi = {CYLINDER_BIOT:g}, centre at Fo = {fo:g}, R/d = 10 "
+                       f"(R/u = {10 * math.sqrt(2):.1f}), cut cells{stair}; error "
+                       f"relative to theta = T - T_inf there; dt = "
+                       f"{CYLINDER_DT_FRACTION:g} x limit"))
+    return cases
+
+
 PRODUCERS = [
     Producer(("thermal_adiabatic_final", "thermal_adiabatic_transient",
               "thermal_adiabatic_transient_temperature"), adiabatic_cases),
@@ -210,4 +354,8 @@ PRODUCERS = [
     Producer(("thermal_fcc_isotropy_100", "thermal_fcc_isotropy_110",
               "thermal_fcc_isotropy_111"), isotropy_cases),
     Producer(("thermal_energy_balance",), energy_balance_cases),
+    Producer(tuple(f"thermal_cylinder_{problem}_{tag}"
+                   for problem in ("convection", "generation")
+                   for tag in [f"fo{round(10 * f):02d}" for f in CYLINDER_FOURIER]
+                   + [f"r{n:02d}" for n in CYLINDER_LEVELS]), cylinder_cases),
 ]
