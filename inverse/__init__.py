@@ -16,4 +16,5 @@ from inverse.records import (  # noqa: F401
     from_sensors,
     load_record,
 )
-from inverse.report import Report  # noqa: F401
+from inverse.report import Report, TipReport  # noqa: F401
+from inverse.tip_records import TipRecord, load_tip  # noqa: F401
