@@ -13,6 +13,9 @@ scene-specialisation table.
 
 from __future__ import annotations
 
+import os
+import time
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -43,17 +46,22 @@ def time_chunk(scene: Scene, method: str, n_samples: int, n_sub: int, dt: float,
 
 
 def _shaft_wall(quick: bool, dtype) -> dict:
-    """The curing run of the default shaft, timed end to end (one call)."""
+    """The curing run of the default shaft, timed end to end (one call); the method
+    names the time the scene's build took and the machine's load average (1 min)
+    before and after (the CPU is shared)."""
     duration = DAY if quick else 7 * DAY
     spacing = 0.1 if quick else 0.05
 
     def run():
+        start = time.perf_counter()
         scene = dshaft.scenes.drilled_shaft(spacing=spacing)
-        return scene, dshaft.run(scene, duration=duration, sample_every=3600.0,
-                                 dtype=dtype)
+        built = time.perf_counter() - start
+        return scene, built, dshaft.run(scene, duration=duration,
+                                        sample_every=3600.0, dtype=dtype)
 
+    load = os.getloadavg()[0]
     timing = best_of(run, warmup=False)
-    scene, res = timing.output
+    scene, built, res = timing.output
     return {
         "name": "thermal_shaft_1day_wall_s" if quick else "thermal_shaft_7day_wall_s",
         "unit": "s", "value": timing.seconds,
@@ -61,8 +69,9 @@ def _shaft_wall(quick: bool, dtype) -> dict:
                   f"(1.2 m x 10 m, soil 2 m around and below; quarter model, "
                   f"{scene.n_particles} nodes), {duration / DAY:.0f} days, "
                   f"{res.summary['n_steps']} steps of {res.dt:.0f} s, "
-                  f"{np.dtype(dtype).name}; build, compile and run; peak "
-                  f"{res.summary['peak_temperature']:.2f} C"}
+                  f"{np.dtype(dtype).name}; build ({built:.1f} s), compile and run; "
+                  f"peak {res.summary['peak_temperature']:.2f} C; load average "
+                  f"{load:.1f} before, {os.getloadavg()[0]:.1f} after"}
 
 
 def thermal_benchmarks(quick: bool, dtype=DTYPE) -> list[dict]:
