@@ -10,6 +10,15 @@ import pytest
 jax.config.update("jax_enable_x64", True)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_code():
+    """Drop JAX's compiled executables after each test file. Each one keeps its own
+    memory maps, and the whole suite in one process otherwise passes the kernel's
+    ``vm.max_map_count`` (65530): XLA then crashes (SIGSEGV) in a later compile."""
+    yield
+    jax.clear_caches()
+
+
 @pytest.fixture(params=["float64", "float32"])
 def precision(request) -> str:
     """The dtype name a test runs in: pass it as ``dtype=precision``."""

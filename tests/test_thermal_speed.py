@@ -253,3 +253,35 @@ def test_boxed_run_gradients_match_finite_differences():
 
     _check_gradients(f, {n: jnp.asarray(float(scene.params[n]))
                          for n in ("k_u", "H_u", "soil_k")})
+
+
+@pytest.mark.parametrize("planes", [
+    ((False, False, False), (True, True, False), (False, False, False)),
+    ((False, False, False), (True, False, True), (False, True, True)),
+    ((True, True, False), (False, False, False), (False, False, True))])
+def test_staircase_area_equals_the_per_node_neighbour_table(planes):
+    """``geometry._staircase_area`` (separable neighbour maps, boundary rows only)
+    against the (*shape, 12, 3) table of every site's reflected neighbours."""
+    from dshaft.thermal import geometry
+    periodic, low, high = planes
+    shape = (6, 4, 7)
+    unit = 0.1
+    idx = np.indices(shape).transpose(1, 2, 3, 0)
+    rng = np.random.default_rng(4)
+    node = (idx.sum(-1) % 2 == 0) & (rng.random(shape) < 0.8)
+
+    def air(p):  # air above a sloping plane
+        return p[:, 2] + 0.3 * p[:, 0] > 0.35
+
+    q, in_range = geometry._neighbours(idx, periodic, low, high)
+    qc = np.clip(q, 0, np.array(shape) - 1)
+    is_node = in_range & node[qc[..., 0], qc[..., 1], qc[..., 2]]
+    missing = np.zeros(shape + (12,), bool)
+    for k in range(12):
+        outside = node & ~is_node[..., k]
+        missing[..., k][outside] = air(unit * q[..., k, :][outside])
+    expected = geometry.surface_area(missing.astype(float), unit * np.sqrt(2.0))
+    ours = geometry._staircase_area(node, idx, np.zeros(3), unit, air, periodic, low,
+                                    high)
+    assert (expected > 0).sum() > 5
+    np.testing.assert_array_equal(ours, expected)

@@ -205,19 +205,33 @@ def _neighbours(idx, periodic, mirror_low, mirror_high):
 def _staircase_area(node, idx, origin, unit, air_fn, periodic, mirror_low,
                     mirror_high) -> np.ndarray:
     """Convective area per node (before the symmetry share) from the bonds missing
-    towards the air (module docstring)."""
+    towards the air (module docstring).
+
+    A neighbour's index is reflected or wrapped axis by axis (``_reflect``), so
+    each direction's neighbours are an outer product of three 1-D index maps (no
+    (*shape, 12, 3) index table: the build of a 5 cm shaft spent most of its time
+    there), and ``surface_area`` runs on the boundary nodes only."""
     shape = node.shape
-    q, in_range = _neighbours(idx, periodic, mirror_low, mirror_high)
-    qc = np.clip(q, 0, np.array(shape) - 1)
-    is_node = in_range & node[qc[..., 0], qc[..., 1], qc[..., 2]]
+    n = np.array(shape)
     missing = np.zeros(shape + (12,), bool)
-    for k in range(12):
-        outside = node & ~is_node[..., k]
+    for k, v in enumerate(NEIGHBOUR_VECTORS):
+        # per axis a: the reflected index of i + v_a (column a of a (n_a, 3) table)
+        q = [_reflect(np.eye(3, dtype=np.int64)[a] * (np.arange(n[a]) + v[a])[:, None],
+                      n, periodic, mirror_low, mirror_high)[:, a] for a in range(3)]
+        ok = [(qa >= 0) & (qa < na) for qa, na in zip(q, n)]
+        is_node = (node[np.ix_(*(np.clip(qa, 0, na - 1) for qa, na in zip(q, n)))]
+                   & ok[0][:, None, None] & ok[1][None, :, None] & ok[2][None, None, :])
+        outside = node & ~is_node
         if outside.any():
+            at = np.nonzero(outside)
             hit = np.zeros(shape, bool)
-            hit[outside] = air_fn(origin + unit * q[..., k, :][outside])
+            hit[outside] = air_fn(origin + unit * np.stack(
+                [qa[i] for qa, i in zip(q, at)], -1))
             missing[..., k] = hit
-    return surface_area(missing.astype(float), unit * SQRT2)
+    area = np.zeros(shape)
+    rows = missing.any(-1)
+    area[rows] = surface_area(missing[rows].astype(float), unit * SQRT2)
+    return area
 
 
 def _cut_grid(distance_fn, idx, origin, unit, periodic, mirror_low, mirror_high):
