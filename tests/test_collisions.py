@@ -24,6 +24,13 @@ def oblique(sphere_scene):
                         mass=MASS, damping=0.2, youngs=1e9, poisson=POISSON)
 
 
+def _collision(scene, t_c):
+    """1.5 contact times in steps of t_c / 1000, every step recorded: the energy
+    balance's run plan, which the tangential law's gradient test shares (its central
+    differences reuse the oblique run's compiled program)."""
+    return dshaft.run(scene, duration=1.5 * t_c, dt=t_c / 1000, sample_every=1)
+
+
 @pytest.mark.parametrize("case", ["linear", "hertz", "oblique_md"])
 def test_damped_collision_energy_balance(oblique, case):
     if case == "oblique_md":
@@ -37,7 +44,7 @@ def test_damped_collision_energy_balance(oblique, case):
             contact="linear", kn=1e5, restitution=0.4
         )
         t_c = linear_contact_time(1e5, MASS, float(scene.params["damping"]))
-    result = dshaft.run(scene, duration=1.5 * t_c, dt=t_c / 1000, sample_every=1)
+    result = _collision(scene, t_c)
     e = {k: np.asarray(v) for k, v in result.energy.items()}
     e0 = e["total"][0]
     # First order in dt (the dashpot work is counted at the half-step velocity):
@@ -83,12 +90,12 @@ def test_grad_of_hertz_rebound_matches_finite_differences():
 
 def test_grad_through_md_tangential_law(oblique):
     t_c = hertz_contact_time(RADIUS, DENSITY, 1.0, 1e9, POISSON)
-    dt, n_steps = t_c / 200, 300
 
     def spin(friction, youngs):
         scene = oblique.with_params(friction=friction, youngs=youngs)
-        result = dshaft.run(scene, n_steps=n_steps, dt=dt, sample_every=n_steps)
-        return result.final.angular_velocity[1, 1]
+        # The run of test_damped_collision_energy_balance[oblique_md] (one compiled
+        # run for the central differences).
+        return _collision(scene, t_c).final.angular_velocity[1, 1]
 
     f0, y0 = 0.4, 1e9
     g_f, g_y = jax.grad(spin, argnums=(0, 1))(jnp.asarray(f0), jnp.asarray(y0))

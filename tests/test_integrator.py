@@ -2,6 +2,7 @@
 against eager, compiled once."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -13,7 +14,7 @@ from dshaft.lattice import sublattice
 from dshaft.mechanics.config import initial_state
 from dshaft.mechanics.driver import prepare
 from dshaft.mechanics.simulator import make_simulator
-from dshaft.rollout import repeat, rollout
+from dshaft.rollout import rollout
 from dshaft.scene import Scene
 
 
@@ -51,24 +52,35 @@ def loaded_block(hole, per_particle_mass):
     return scene.with_state(scene.state._replace(velocity=rng.normal(0, 0.05, (n, 3))))
 
 
-@pytest.mark.parametrize("hole,per_particle_mass", [(False, False), (True, True)])
-def test_packed_loop_matches_the_flat_loop(hole, per_particle_mass):
+@functools.cache
+def _rollouts(hole, per_particle_mass):
+    """(the ``loaded_block``, its final state after 3 x 40 steps on each loop, the
+    packed loop's own carry at the end): one compile per loop, shared by the tests of
+    this module (the runs are compile-bound)."""
     scene = loaded_block(hole, per_particle_mass)
     packed = make_simulator(scene.config, scene.params)
     flat = make_simulator(scene.config, scene.params, "stencil")
     generic = make_simulator(scene.config, scene.params, "generic")
     assert packed.backend.loop == "packed" and generic.backend.loop == "flat"
-    assert sublattice.layout(scene.config).compact is not hole
     params, state = prepare(scene, jnp.float64, packed)
     dt = jnp.asarray(2e-6)
 
     def observe(p, s):
         return s.time
 
-    finals = {}
+    finals, inner = {}, None
     for name, sim in (("packed", packed), ("flat", flat), ("generic", generic)):
-        finals[name] = jax.jit(lambda s, sim=sim: rollout(sim, observe, params, s, 3, 40,
-                                                          dt)[0])(state)
+        final, _, carry = jax.jit(lambda s, sim=sim: rollout(
+            sim, observe, params, s, 3, 40, dt, keep_inner=True))(state)
+        finals[name] = final
+        inner = carry if name == "packed" else inner
+    return scene, finals, inner
+
+
+@pytest.mark.parametrize("hole,per_particle_mass", [(False, False), (True, True)])
+def test_packed_loop_matches_the_flat_loop(hole, per_particle_mass):
+    scene, finals, _ = _rollouts(hole, per_particle_mass)
+    assert sublattice.layout(scene.config).compact is not hole
     ref = finals["generic"]
     for name in ("packed", "flat"):
         for field in ("displacement", "velocity", "force", "damping_force"):
@@ -81,11 +93,9 @@ def test_packed_loop_matches_the_flat_loop(hole, per_particle_mass):
 
 
 def test_empty_sites_of_a_partial_lattice_stay_at_rest():
-    scene = loaded_block(hole=True, per_particle_mass=True)
-    sim = make_simulator(scene.config, scene.params)
-    params, state = prepare(scene, jnp.float64, sim)
-    inner = jax.jit(lambda s: repeat(sim.step, params, sim.pack(params, s),
-                                     jnp.asarray(2e-6), 60))(state)
+    # The packed loop's own carry (sub-lattice arrays) after the 120 steps of
+    # test_packed_loop_matches_the_flat_loop[True-True] (shared: one compile).
+    scene, _, inner = _rollouts(True, True)  # (hole, per-particle mass)
     empty = sublattice.layout(scene.config).occupancy == 0
     assert empty.any()
     moved = False

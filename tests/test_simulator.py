@@ -115,6 +115,14 @@ def test_runs_agree_on_every_path():
     assert float(fast.final.state.elastic) > 0
 
 
+# Slow (25 s: the gradient of a whole ``dshaft.run`` on the stencil path compiles
+# for 20 s). The fast variants that stay: tests/test_integrator.py::
+# test_gradient_through_the_packed_loop_matches_the_generic_loop (the same scene and
+# loss through the packed loop against the generic one), tests/test_stencil.py::
+# test_spring_reverse_pass_matches_generic (the elastic energy's reverse pass) and
+# tests/test_shaft_wave.py::test_gradients_match_central_differences (jax.grad of a
+# ``dshaft.run`` on the stencil path against central differences).
+@pytest.mark.slow
 def test_gradient_through_a_run_agrees_on_every_path():
     scene = scenes.fcc_block(cells=(2, 2, 3), spacing=0.1, kn=1e6, fixed="bottom")
     scene = scenes.with_load(scene, "half_sine", "top", direction=(0, 0, -1),
@@ -143,7 +151,8 @@ def test_stencil_bonds_with_contacts_agree_with_generic():
         step = jax.jit(sim.step)
         for _ in range(20):
             state = step(params, state, jnp.asarray(1e-6))
-        out[kernel] = (state, sim.energies(params, state))
+        # (jitted: the stencil's energies op by op take 3 s, compiled 0.5 s)
+        out[kernel] = (state, jax.jit(sim.energies)(params, state))
     (a, ea), (b, eb) = out["auto"], out["generic"]
     np.testing.assert_allclose(a.displacement, b.displacement, rtol=0, atol=1e-15)
     np.testing.assert_allclose(ea["elastic"], eb["elastic"], rtol=1e-11)

@@ -132,10 +132,13 @@ def test_float32_matches_float64_on_the_chain_arrival():
 
 
 def test_float32_matches_float64_on_block_energy():
-    scene = _kicked_block(restitution=0.5)
+    # The damped block and run plan of test_automatic_dt_is_stable_on_every_builder
+    # [block]: in the module's order its float64 run reuses that compiled run (the
+    # runs are compile-bound), so only the float32 one compiles here.
+    scene = _kicked_block(restitution=0.8)
     runs = {}
     for dtype in ("float64", "float32"):
-        r = dshaft.run(scene, n_steps=400, sample_every=40, dtype=dtype)
+        r = dshaft.run(scene, n_steps=1500, sample_every=15, dtype=dtype)
         assert r.final.position.dtype == np.dtype(dtype)
         runs[dtype] = (np.asarray(r.final.position, float),
                        np.asarray(r.energy["kinetic"], float))

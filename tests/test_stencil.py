@@ -83,7 +83,15 @@ def test_packed_step_has_no_scatter():
         assert ("scatter" in text) == scatter
 
 
-@pytest.mark.parametrize("periodic", [(False, False, False), (True, False, True)])
+# Each case compiles the stencil's reverse pass for ~14 s whatever the block's size.
+# The open block is slow: the mixed case that stays has an open axis (y) beside the
+# periodic ones, and the hand-written VJP on an open block is checked in the default
+# suite against central differences (tests/test_heterogeneous.py::test_gradient_of_a_
+# misfit_matches_differences_and_the_generic_path[block-1.0]) and against the generic
+# loop (tests/test_integrator.py::test_gradient_through_the_packed_loop_matches_the_
+# generic_loop).
+@pytest.mark.parametrize("periodic", [
+    pytest.param((False, False, False), marks=pytest.mark.slow), (True, False, True)])
 def test_spring_reverse_pass_matches_generic(periodic):
     # The springs-only kernel has a hand-written VJP; it must agree with autodiff
     # of the generic bond law, for kn and for the displacements.

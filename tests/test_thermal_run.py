@@ -129,11 +129,13 @@ def test_jit_matches_eager_and_compiles_once():
 
 
 def test_diffrax_and_scan_agree(precision):
+    # The run plan of ``_probe_sum``: in float64 the diffrax run reuses the compiled
+    # chunk of test_gradients_match_finite_differences' central differences.
     scene = _shaft()
-    a = dshaft.run(scene, duration=8 * 3600.0, sample_every=4 * 3600.0, probes=PROBES,
-                   dtype=precision)
-    b = dshaft.run(scene, duration=8 * 3600.0, sample_every=4 * 3600.0, probes=PROBES,
-                   method="scan", dtype=precision)
+    plan = {"duration": 12 * 3600.0, "sample_every": 4 * 3600.0, "dt": 3600.0,
+            "probes": PROBES, "dtype": precision}
+    a = dshaft.run(scene, **plan)
+    b = dshaft.run(scene, **plan, method="scan")
     rtol = 1e-12 if precision == "float64" else 1e-5
     np.testing.assert_allclose(np.asarray(a.probes["temperature"]),
                                np.asarray(b.probes["temperature"]), rtol=rtol)
