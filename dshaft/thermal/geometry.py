@@ -311,37 +311,3 @@ def _check_body_in_grid(distance_fn, shape, origin, unit, reach, periodic,
                     f"layer beyond the grid's {'low' if side < 0 else 'high'} side "
                     f"along axis {a}; grow the grid (shape[{a}]={shape[a]}) or put "
                     "a symmetry plane there")
-
-
-def nearest_nodes(grid: Grid, points, reflect, inside_fn, what="probe") -> np.ndarray:
-    """Flat grid indices of the nodes nearest to ``points`` (M, 3).
-
-    ``reflect(points)`` maps a point of the full domain into the modelled part
-    (symmetry). A point outside ``inside_fn`` (the full domain) raises ``InputError``.
-    """
-    points = np.asarray(points, float).reshape(-1, 3)
-    bad = ~inside_fn(points)
-    if bad.any():
-        p = points[np.argmax(bad)]
-        raise InputError(
-            f"{what} at ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m lies outside the domain")
-    mapped = reflect(points)
-    n = np.array(grid.shape)
-    base = np.rint((mapped - grid.origin) / grid.unit).astype(np.int64)
-    offsets = np.indices((3, 3, 3)).reshape(3, -1).T - 1
-    cand = base[:, None, :] + offsets[None]
-    ok = np.all((cand >= 0) & (cand < n), axis=-1)
-    cc = np.clip(cand, 0, n - 1)
-    ok &= grid.node[cc[..., 0], cc[..., 1], cc[..., 2]]
-    delta = (grid.origin + grid.unit * cand) - mapped[:, None, :]
-    # Ties (equidistant nodes) go to the node in the probe's own z layer.
-    d2 = (delta**2).sum(-1) + 1e-6 * delta[..., 2] ** 2
-    d2 = np.where(ok, d2, np.inf)
-    best = np.argmin(d2, axis=1)
-    dist = np.sqrt(((delta**2).sum(-1))[np.arange(len(points)), best])
-    if not np.all(dist <= grid.spacing):
-        p = points[np.argmax(~(dist <= grid.spacing))]
-        raise InputError(f"{what} at ({p[0]:.4g}, {p[1]:.4g}, {p[2]:.4g}) m has no "
-                         f"lattice node within {grid.spacing:.4g} m")
-    chosen = cc[np.arange(len(points)), best]
-    return np.ravel_multi_index(tuple(chosen.T), grid.shape)
