@@ -41,7 +41,7 @@ from dshaft.thermal import Mix, Soil
 from inverse.prior import ShaftPrior
 from inverse.report import TipReport
 from inverse.tip_linear import linear_rule
-from inverse.tip_model import HOUR, RADIUS_BOUND, RADIUS_SD, TipModel, Wires
+from inverse.tip_model import HOUR, RADIUS_SD, TipModel, Wires, bounded_log_radius
 from inverse.tip_records import TipRecord
 from inverse.tip_summary import MIN_CHANGE, RULE_OUT, summarise  # noqa: F401
 
@@ -172,8 +172,9 @@ class _Objective:
         m = self.model
         n_r = m.layout.n_radius
         x = RADIUS_SD * np.asarray(z[:n_r], float)
-        r = (RADIUS_BOUND * np.tanh(x / RADIUS_BOUND)).reshape(len(m.layout.knots), -1)
-        dr = (RADIUS_SD * (1.0 - np.tanh(x / RADIUS_BOUND) ** 2)).reshape(r.shape)
+        r, slope = bounded_log_radius(x, np)
+        r = r.reshape(len(m.layout.knots), -1)
+        dr = (RADIUS_SD * slope).reshape(r.shape)
         gaps = np.diff(m.layout.knots)  # trapezoid weights of the knots
         h = np.concatenate([gaps, [0.0]]) / 2 + np.concatenate([[0.0], gaps]) / 2
         base = math.pi * m.radius**2 * h[:, None] / r.shape[1]

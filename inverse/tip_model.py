@@ -56,6 +56,13 @@ SAFETY = 0.9  # step as a fraction of the stability limit at the priors' extreme
 COLOUR_DECAY = 2.0
 
 
+def bounded_log_radius(x, xp=jnp):
+    """(``RADIUS_BOUND tanh(x / RADIUS_BOUND)``, its derivative in x); ``xp``: jnp
+    or np."""
+    t = xp.tanh(x / RADIUS_BOUND)
+    return RADIUS_BOUND * t, 1.0 - t**2
+
+
 @dataclasses.dataclass(frozen=True)
 class Global:
     """A global unknown: ``value = mean + sd z`` ("normal") or ``mean exp(sd z)``
@@ -117,9 +124,9 @@ class Layout:
 
     def split(self, z):
         """(log-radius (K, S), {name: value}) of a whitened vector; the log-radius
-        is ``RADIUS_BOUND tanh(RADIUS_SD z / RADIUS_BOUND)``."""
+        is ``bounded_log_radius(RADIUS_SD z)``."""
         r = RADIUS_SD * z[: self.n_radius].reshape(len(self.knots), self.sectors)
-        r = RADIUS_BOUND * jnp.tanh(r / RADIUS_BOUND)
+        r = bounded_log_radius(r)[0]
         values = {g.name: g.value(z[self.n_radius + k])
                   for k, g in enumerate(self.globals)}
         return r, values
