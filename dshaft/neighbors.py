@@ -5,32 +5,66 @@ on the host (outside jit) and sizes the buffer; ``update`` runs inside jit and s
 overflow flag that the rollout driver checks on the host after each chunk, where it
 re-allocates and re-runs the chunk. Contact history is kept per (i, slot) and is
 carried across rebuilds by ``remap_history``, matching slots by partner index.
+
+From ``CELL_LIST_MIN`` particles the candidates come from jax-md's cell list (cells
+one cutoff wide, each particle looks in its 27 cells), so that building and
+updating the list take O(N) time and memory; below it, the O(N^2) all-pairs
+candidates are cheaper. The cell grid covers the particles' box at allocation
+(plus one cutoff round it): positions are measured from its corner, and a particle
+that leaves the box is hashed periodically back into it (jax-md takes the cell
+index modulo the cells per side), which costs cell capacity but never a pair,
+since every candidate is kept or dropped by its true (free-space) distance. A
+cell that fills beyond its capacity sets the same overflow flag as the table.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+CELL_LIST_MIN = 2048  # particles from which the candidates come from a cell list
+
+
+class Neighbours(NamedTuple):
+    """A jax-md neighbour list and the corner its positions are measured from."""
+
+    table: Any  # jax_md.partition.NeighborList over position - origin
+    origin: jax.Array  # (3,) m
+
 
 @functools.lru_cache(maxsize=64)
-def _neighbour_fn(cutoff: float, skin: float):
+def _neighbour_fn(cutoff: float, skin: float, box: tuple | None):
+    """jax-md's list functions; ``box`` (3,) m of the cell grid, None: all pairs."""
     from jax_md import partition, space
 
     displacement, _ = space.free()
     return partition.neighbor_list(
         displacement,
-        box=1.0,
+        box=1.0 if box is None else np.asarray(box),
         r_cutoff=cutoff,
         dr_threshold=skin,
         capacity_multiplier=1.25,
-        disable_cell_list=True,
+        disable_cell_list=box is None,
         format=partition.Dense,
     )
+
+
+def _cell_box(position: np.ndarray, reach: float, cells: bool | None):
+    """(corner (3,), box (3,) tuple or None) of the cell grid for ``position``."""
+    n = position.shape[0]
+    if cells is None:
+        cells = n >= CELL_LIST_MIN
+    if not cells or n == 0:
+        return np.zeros(3), None
+    low, high = position.min(axis=0), position.max(axis=0)
+    # jax-md uses the cells only with more than three per side: pad thin boxes.
+    box = np.maximum(high - low + 2.0 * reach, 3.5 * reach)
+    return low - reach, tuple(float(b) for b in box)
 
 
 def contact_cutoff(radius: np.ndarray) -> tuple[float, float]:
@@ -40,19 +74,24 @@ def contact_cutoff(radius: np.ndarray) -> tuple[float, float]:
 
 
 def allocate(
-    radius: np.ndarray, position, extra_capacity: int = 0, capacity: int = 0, dtype=None
-):
+    radius: np.ndarray, position, extra_capacity: int = 0, capacity: int = 0, dtype=None,
+    cells: bool | None = None,
+) -> Neighbours:
     """A neighbour list for ``position`` (N, 3) m, sized on the host (outside jit).
 
     The automatic size is jax-md's ``int(1.25 max_occupancy + extra_capacity)``
     slots per particle. ``capacity`` > 0 asks for that many slots instead (raised to
     the current occupancy if smaller; at most N - 1). ``dtype`` is the float type
     the list will be updated with inside the step (the reference positions must
-    match it), default that of ``position``.
+    match it), default that of ``position``. ``cells``: candidates from a cell
+    list (True), from all pairs (False) or by size (None: from ``CELL_LIST_MIN``).
     """
     cutoff, skin = contact_cutoff(radius)
-    fn = _neighbour_fn(cutoff, skin)
-    pos = jnp.asarray(np.asarray(position), dtype)
+    host = np.asarray(position, np.float64)
+    corner, box = _cell_box(host, cutoff + skin, cells)
+    fn = _neighbour_fn(cutoff, skin, box)
+    origin = jnp.asarray(corner, dtype if dtype is not None else host.dtype)
+    pos = jnp.asarray(np.asarray(position), dtype) - origin
     n = pos.shape[0]
     nbrs = fn.allocate(pos, extra_capacity=int(extra_capacity) + int(capacity))
     if _width(nbrs) == 0 and n > 1:
@@ -63,36 +102,42 @@ def allocate(
         occupancy = int(np.max(np.sum(np.asarray(nbrs.idx) < n, axis=1), initial=0))
         width = min(max(int(capacity), occupancy), _width(nbrs))
         nbrs = dataclasses.replace(nbrs, idx=nbrs.idx[:, :width], max_occupancy=width)
-    return nbrs
+    return Neighbours(nbrs, origin)
 
 
-def update(neighbours, position):
+def update(neighbours: Neighbours, position) -> Neighbours:
     """Rebuild the list if particles moved more than half the skin (inside jit).
 
     Positions enter without their gradient: the list only selects pairs, the
     forces of the selected pairs carry the derivatives.
     """
-    return neighbours.update(jax.lax.stop_gradient(position))
+    shifted = jax.lax.stop_gradient(position) - neighbours.origin.astype(position.dtype)
+    return neighbours._replace(table=neighbours.table.update(shifted))
+
+
+def uses_cells(neighbours: Neighbours) -> bool:
+    """Whether the candidates come from a cell list."""
+    return neighbours.table.cell_list_fn is not None
 
 
 def overflowed(neighbours) -> jax.Array:
     """Nonzero once any update since allocation needed more slots than it has
     (sticky: the flag stays set; the slots then miss pairs, so the chunk is void)."""
-    return neighbours.did_buffer_overflow
+    return neighbours.table.did_buffer_overflow
 
 
-def _width(neighbours) -> int:
-    return int(neighbours.idx.shape[1])
+def _width(table) -> int:
+    return int(table.idx.shape[1])
 
 
 def capacity(neighbours) -> int:
     """Slots per particle (K of the (N, K) partner table)."""
-    return _width(neighbours)
+    return _width(neighbours.table)
 
 
 def partner_index(neighbours) -> jax.Array:
     """(N, K) partner indices; padding slots hold N."""
-    return neighbours.idx
+    return neighbours.table.idx
 
 
 def remap_history(old_idx, new_idx, history):

@@ -5,6 +5,7 @@ across slot orders."""
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from dshaft import neighbors
 
@@ -17,14 +18,18 @@ def _listed_pairs(nbrs):
     return {(i, int(j)) for i in range(n) for j in idx[i] if j < n}
 
 
-def test_neighbour_list_contains_every_touching_pair():
+@pytest.mark.parametrize("cells", [False, True], ids=["all_pairs", "cell_list"])
+def test_neighbour_list_contains_every_touching_pair(cells):
+    """Random spheres jiggled six times; with the cell list, two of them also
+    leave the box the grid was made for (hashed back into it periodically)."""
     rng = np.random.default_rng(1)
     n = 40
     radius = RADIUS * rng.uniform(0.5, 1.0, n)
-    pos = rng.uniform(0.0, 0.08, (n, 3))
-    nbrs = neighbors.allocate(radius, pos)
+    pos = rng.uniform(-0.04, 0.04, (n, 3))
+    nbrs = neighbors.allocate(radius, pos, cells=cells)
+    assert neighbors.uses_cells(nbrs) == cells
     step = jax.jit(neighbors.update)
-    for _ in range(6):
+    for k in range(6):
         dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
         touching = {
             (i, j)
@@ -38,6 +43,8 @@ def test_neighbour_list_contains_every_touching_pair():
         assert all(dist[i, j] < cutoff + 2 * skin for i, j in listed)
         assert not bool(neighbors.overflowed(nbrs))
         pos = pos + rng.normal(0.0, 0.1 * RADIUS, pos.shape)
+        if k == 2:  # a touching pair flies off together, far beyond the box
+            pos[:2] = np.array([[0.3, -0.2, 0.5], [0.3 + 1.5 * RADIUS, -0.2, 0.5]])
         nbrs = step(nbrs, jnp.asarray(pos))
 
 
@@ -72,3 +79,28 @@ def test_remap_history_matches_partners_across_slot_orders():
     )
     np.testing.assert_array_equal(np.asarray(out["s"]), expected)
     np.testing.assert_array_equal(np.asarray(out["v"])[..., 1], -expected)
+
+
+def _update_memory(side, cells=None):
+    """(N, bytes of the jitted update's working memory: XLA's figure, compiled and
+    not run) for spheres on two interleaved jittered grids of side^3 points."""
+    g = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    pos = np.concatenate([g, g + 0.5]) * 2.2 * RADIUS
+    pos = pos + np.random.default_rng(0).normal(0.0, 0.05 * RADIUS, pos.shape)
+    n = pos.shape[0]
+    nbrs = neighbors.allocate(np.full(n, RADIUS), pos, cells=cells)
+    assert not bool(neighbors.overflowed(nbrs))
+    if cells is None:
+        assert neighbors.uses_cells(nbrs) == (n >= neighbors.CELL_LIST_MIN)
+    compiled = jax.jit(neighbors.update).lower(nbrs, jnp.asarray(pos)).compile()
+    return n, compiled.memory_analysis().temp_size_in_bytes
+
+
+def test_cell_list_memory_is_linear_in_the_particles():
+    """8 times the spheres (1,024 to 8,192, the latter past ``CELL_LIST_MIN`` so
+    chosen automatically): the cell-list update's working memory grows about 8
+    times (all pairs: 64 times)."""
+    n1, small = _update_memory(8, cells=True)
+    n2, large = _update_memory(16)
+    assert n2 == 8 * n1
+    assert large < 12 * small

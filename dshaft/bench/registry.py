@@ -26,8 +26,10 @@ from dshaft.bench import (
     accuracy,
     comparison,
     gradient,
+    granular,
     pile,
     precision,
+    setup,
     shaft,
     specialisation,
     thermal,
@@ -90,4 +92,8 @@ def core_sections(sizes: Sequence[int] | None = None) -> list[Section]:
         Section("pile_1d", "1-D sonic-echo rod: run time and error", pile.section),
         Section("shaft_wave", "3-D shaft in soil: wave run and gradient cost",
                 shaft.section),
+        Section("granular", "Unbonded grains: neighbour list and step against N",
+                granular.section),
+        Section("setup", "Setup time against N (time step, compiles) beside a "
+                "1000-step run", setup.section),
     ]

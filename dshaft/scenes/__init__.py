@@ -1,7 +1,8 @@
 """Scene builders: each returns a ``Scene`` ready for ``dshaft.run`` / ``dshaft.relax``.
 
 Mechanics (``simple``): ``ball_stack``, ``ball_chain``, ``fcc_block``,
-``binary_collision``, and ``with_load``. Thermal (``thermal``): ``drilled_shaft``,
+``binary_collision``, and ``with_load``; unbonded grains (``granular``):
+``granular_pack``. Thermal (``thermal``): ``drilled_shaft``,
 ``thermal_slab``, ``thermal_cylinder``. Piles: ``shaft_wave`` (a shaft in layered soil
 on one FCC lattice) and ``pile_1d`` (the same test on a 1-D rod); their records in
 ``piles``. ``BUILDERS`` lists the builders a TOML
@@ -9,6 +10,7 @@ scene file may name.
 """
 
 from dshaft.scenes import simple, thermal
+from dshaft.scenes.granular import granular_pack
 from dshaft.scenes.pile_1d import pile_1d
 from dshaft.scenes.shaft_wave import shaft_wave
 from dshaft.scenes.simple import (
@@ -20,7 +22,8 @@ from dshaft.scenes.simple import (
 )
 from dshaft.scenes.thermal import drilled_shaft, thermal_cylinder, thermal_slab
 
-BUILDERS = simple.BUILDERS + tuple(thermal.__all__) + ("pile_1d", "shaft_wave")
+BUILDERS = simple.BUILDERS + ("granular_pack",) + tuple(thermal.__all__) + (
+    "pile_1d", "shaft_wave")
 
 __all__ = ["BUILDERS", "ball_chain", "ball_stack", "binary_collision", "drilled_shaft",
-           "fcc_block", "pile_1d", "shaft_wave", "thermal_cylinder", "thermal_slab", "with_load"]
+           "fcc_block", "granular_pack", "pile_1d", "shaft_wave", "thermal_cylinder", "thermal_slab", "with_load"]
