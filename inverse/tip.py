@@ -8,10 +8,16 @@ soil temperatures, the soil conductivity, and the time when the record has none)
 to the wire temperatures:
 
 - MAP by Levenberg-Marquardt on the exact Jacobian (forward mode, coloured),
-  with the radius regularised by total variation along depth and round the
-  circumference (``regulariser="tv"``, iteratively reweighted) or by squared
-  differences (``"smooth"``), and the optional poured volume as one more
-  observation (``POUR_SD`` of it).
+  with the radius's differences along depth and round the circumference
+  regularised edge-preservingly (``regulariser="edge"``, the default: a Cauchy
+  prior ``log(1 + (d / s)^2)`` on each difference ``d`` with the scales ``s`` =
+  ``TV_SCALE``, ``ANGLE_TV_SCALE``), by total variation (``"tv"``, ``|d| / s``)
+  or by squared differences (``"smooth"``), all iteratively reweighted, and
+  the optional poured volume as one more observation (``POUR_SD`` of it). The
+  Cauchy prior charges a real step of 25 % in radius ~7 nats where TV charges
+  ~30: TV's price made the fit shrink a one-sided inclusion and move the soil's
+  conductivity and temperature instead (catalogue shaft T02: radius rms 12 mm
+  with TV, 5 mm with the Cauchy prior).
 - A two-grid correction of the lattice's discretisation error: one Gauss-Newton
   step on the residual of a run at ``FINE_RATIO`` times the spacing (the coarse
   Jacobian); the step's size also stands for the error that is left.
@@ -59,7 +65,7 @@ SAMPLES = 400
 # The search ends when a step gains less than this in the log posterior (a
 # likelihood ratio of e^0.25: no evidence for the change).
 TOLERANCE = 0.25
-REGULARISERS = ("tv", "smooth")
+REGULARISERS = ("tv", "smooth", "edge")
 DEFAULT_SITE = {"placement_temperature": 25.0, "air_temperature": 25.0,
                 "h_conv": 10.0}
 
@@ -160,6 +166,14 @@ class _Objective:
             s = TV_SCALE / SMOOTH_SCALE  # diff is scaled by 1/TV_SCALE
             return (0.5 * s**2 * x @ x, s**2 * self.diff.T @ x,
                     s**2 * self.diff.T @ self.diff)
+        if self.regulariser == "edge":
+            # Cauchy (Student-t, one degree of freedom) on the scaled differences:
+            # log(1 + x^2), quadratic below the TV scales and nearly flat for a
+            # real step; curvature the iteratively reweighted 2 / (1 + x^2).
+            q = 1.0 + x**2
+            w = 2.0 / q
+            return (np.sum(np.log(q)), self.diff.T @ (w * x),
+                    self.diff.T @ (self.diff * w[:, None]))
         eps = TV_EPS / TV_SCALE
         root = np.sqrt(x**2 + eps**2)
         return (np.sum(root - eps), self.diff.T @ (x / root),
@@ -256,7 +270,7 @@ def _fit(model: TipModel, objective: _Objective, iterations: int, progress):
 def invert(records, shaft: ShaftPrior, mix: Mix | None = None, soil: Soil | None = None,
            cage: Cage | None = None, site: dict | None = None,
            pour_volume: float | None = None, time_h: float | None = None,
-           spacing: float | None = None, regulariser: str = "tv",
+           spacing: float | None = None, regulariser: str = "edge",
            iterations: int = 6,
            progress=None, seed: int = 0) -> TipReport:
     """Invert thermal-wire records of one shaft (module docstring).

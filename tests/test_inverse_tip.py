@@ -39,6 +39,50 @@ def test_runs_and_extent():
 
 # --- the model on a small shaft (3 m, 0.15 m lattice, 6 h) ---------------------
 
+@pytest.mark.parametrize("regulariser", ["tv", "smooth", "edge"])
+def test_radius_regularisers_gradient_and_reweighted_curvature(regulariser):
+    """Each regulariser's gradient against central differences of its value; its
+    curvature is the iteratively reweighted one (``H z`` is the gradient for the
+    TV and Cauchy terms, ``H`` the exact Hessian for the quadratic one)."""
+    import types
+
+    from inverse import tip
+    from inverse.tip_model import Global, Layout
+
+    layout = Layout(np.linspace(0.0, 3.0, 6), 4, (Global("heat_scale", 1.0, 0.1, "log"),))
+    obj = tip._Objective(types.SimpleNamespace(layout=layout, radius=0.5),
+                         np.zeros(3), 0.1, regulariser, None)
+    z = np.random.default_rng(1).normal(size=layout.size)
+    value, grad, curv = obj.regularise(z)
+    h = 1e-6
+    fd = [(obj.regularise(z + h * e)[0] - obj.regularise(z - h * e)[0]) / (2 * h)
+          for e in np.eye(layout.size)]
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+    assert np.all(np.linalg.eigvalsh(curv) > -1e-9)
+    np.testing.assert_allclose(curv @ z, grad, rtol=1e-9, atol=1e-9 * np.abs(grad).max())
+
+
+def test_cauchy_prior_charges_a_real_step_less_than_total_variation():
+    """A 25 % step in radius at one knot, in every sector: the Cauchy term is
+    ``S log(1 + (d / s)^2)``, a quarter of TV's ``S |d| / s`` (to TV_EPS)."""
+    import types
+
+    from inverse import tip
+    from inverse.tip_model import RADIUS_SD, Layout
+
+    sectors, step = 4, np.log(0.75)
+    layout = Layout(np.linspace(0.0, 3.0, 6), sectors, ())
+    z = np.zeros((6, sectors))
+    z[3:] = step / RADIUS_SD  # the unbounded log-radius; the step's difference
+    model = types.SimpleNamespace(layout=layout, radius=0.5)
+    cost = {r: tip._Objective(model, np.zeros(3), 0.1, r, None).regularise(z.ravel())[0]
+            for r in ("tv", "edge")}
+    x = abs(step) / tip.TV_SCALE
+    assert cost["edge"] == pytest.approx(sectors * np.log1p(x**2), rel=1e-12)
+    assert cost["tv"] == pytest.approx(sectors * x, rel=0.02)
+    assert cost["edge"] < 0.3 * cost["tv"]
+
+
 @pytest.fixture(scope="module")
 def small_model():
     from dshaft.thermal import Mix, Soil
