@@ -130,7 +130,7 @@ def main(out: Path, fast: bool) -> None:
     known = synthetic.prior_for(shaft)
     prior = ShaftPrior(**known["shaft"])
 
-    # 3. Invert: radius per wire sector and depth (total-variation regularised),
+    # 3. Invert: radius per wire sector and depth (edge-preserving prior),
     #    the cage offset and the mix, by Levenberg-Marquardt on the model's exact
     #    Jacobian; intervals from Laplace's approximation.
     def progress(iteration, total, objective):
