@@ -19,20 +19,31 @@ def _values(value):
     return arr
 
 
+def _first(arr, bad) -> float:
+    """The first offending value, as a Python float (its repr is the number)."""
+    return float(arr[bad].flat[0]) if arr.ndim else float(arr)
+
+
 def positive(name: str, value, unit: str = "") -> None:
     arr = _values(value)
     bad = ~(arr > 0) | ~np.isfinite(arr)
     if np.any(bad):
-        shown = arr[bad].flat[0] if arr.ndim else float(arr)
+        shown = _first(arr, bad)
         raise InputError(f"{name}={shown!r} must be a finite number > 0{unit and ' ' + unit}")
 
 
 def non_negative(name: str, value, unit: str = "") -> None:
+    at_least(name, value, 0.0, unit)
+
+
+def at_least(name: str, value, low: float, unit: str = "") -> None:
+    """Every value finite and >= ``low`` (in ``unit``)."""
     arr = _values(value)
-    bad = ~(arr >= 0) | ~np.isfinite(arr)
+    bad = ~(arr >= low) | ~np.isfinite(arr)
     if np.any(bad):
-        shown = arr[bad].flat[0] if arr.ndim else float(arr)
-        raise InputError(f"{name}={shown!r} must be a finite number >= 0{unit and ' ' + unit}")
+        shown = _first(arr, bad)
+        raise InputError(
+            f"{name}={shown!r} must be a finite number >= {low:g}{unit and ' ' + unit}")
 
 
 def in_range(name, value, low, high, low_open=False, high_open=False) -> None:
@@ -42,7 +53,7 @@ def in_range(name, value, low, high, low_open=False, high_open=False) -> None:
     if not np.all(lo_ok & hi_ok):
         lb = "(" if low_open else "["
         rb = ")" if high_open else "]"
-        shown = arr[~(lo_ok & hi_ok)].flat[0] if arr.ndim else float(arr)
+        shown = _first(arr, ~(lo_ok & hi_ok))
         raise InputError(f"{name}={shown!r} must lie in {lb}{low}, {high}{rb}")
 
 

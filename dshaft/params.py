@@ -29,7 +29,9 @@ class Param:
     scalar. per_particle_vector: whether an (N, 3) array (one value per particle
     and component, e.g. a dashpot with other normal and tangential coefficients)
     is allowed too. enables: name of a boolean config flag that setting this
-    parameter switches on (``damping`` -> ``dashpots``), or "".
+    parameter switches on (``damping`` -> ``dashpots``), or "". minimum: the
+    smallest value allowed (a thermal expansion coefficient must be >= 0), or
+    None for no limit; ``with_params`` and the runs refuse a value below it.
     """
 
     name: str
@@ -40,6 +42,7 @@ class Param:
     per_bond: bool = False
     enables: str = ""
     per_particle_vector: bool = False
+    minimum: float | None = None
 
 
 # kind ("mechanics", "thermal") -> term name -> its parameters.
@@ -71,7 +74,9 @@ def schema(kind: str) -> dict[str, Param]:
                 p = dataclasses.replace(
                     q, per_particle=q.per_particle or p.per_particle,
                     per_bond=q.per_bond or p.per_bond, enables=q.enables or p.enables,
-                    per_particle_vector=q.per_particle_vector or p.per_particle_vector)
+                    per_particle_vector=q.per_particle_vector or p.per_particle_vector,
+                    minimum=q.minimum if p.minimum is None else (
+                        p.minimum if q.minimum is None else max(p.minimum, q.minimum)))
             out[p.name] = p
     return out
 

@@ -58,7 +58,8 @@ CORE_NAMES = {"stack_energy_initial", "stack_dr_speedup", "block_dr_speedup",
               "chain_wave_error", "love_weber_c11", "hertz_contact_time",
               "restitution_linear", "thermal_adiabatic_final",
               "thermal_slab_generation_24h", "thermal_semi_infinite",
-              "thermal_fcc_isotropy_111", "thermal_energy_balance"}
+              "thermal_fcc_isotropy_111", "thermal_energy_balance",
+              "thermal_stress_restrained", "thermal_stress_free"}
 
 
 def _fake_package(monkeypatch, producers, name="fake_dshaft_cases"):

@@ -5,6 +5,12 @@ A bond acts in tension and compression, ``N = k_n eps + C v_approach``, while
 bond still pushes when its particles overlap (a closed crack carries compression)
 but never pulls. Tangential springs (``k_s``) with an optional Coulomb cap act on
 intact bonds and on closed cracks.
+
+Thermal strain (``config.thermal_strain``, switched on by setting ``expansion`` or
+``temperature_change``): a bond's rest length is ``L0 (1 + alpha_T dT)``, so ``eps``
+above is the mechanical overlap ``L0 (1 + alpha_T dT) - |x_j - x_i|``: the spring,
+its energy, the breakage test and a broken bond's contact all see it; a body heated
+uniformly and free to expand carries no force (``thermal_strain``).
 """
 
 from __future__ import annotations
@@ -30,7 +36,24 @@ PARAMS = (
           per_bond=True, enables="dashpots"),
     Param("friction", "1", 0.0, "Coulomb cap on the shear springs, f"),
     Param("eps_max", "m", float("inf"), "bond tension cut-off (seed eq. 5.26)"),
+    # Thermal strain: the rest length L0 (1 + alpha_T dT) (PHYSICS.md 3).
+    Param("expansion", "1/K", 0.0,
+          "thermal expansion coefficient alpha_T of the bond's rest length",
+          per_bond=True, enables="thermal_strain", minimum=0.0),
+    Param("temperature_change", "K", 0.0,
+          "temperature change dT from the stress-free state (a bond takes the mean "
+          "of its two ends)", per_particle=True, enables="thermal_strain"),
 )
+
+
+def thermal_strain(config, params):
+    """``alpha_T dT`` of every bond, the strain of its rest length: () when both
+    parameters are scalars, else (B,); ``dT`` of a bond is the mean of its two
+    ends' ``temperature_change`` (which is () or (N,))."""
+    dT = jnp.asarray(params["temperature_change"])
+    if dT.ndim:
+        dT = 0.5 * (dT[config.bond_i] + dT[config.bond_j])
+    return params["expansion"] * dT
 
 
 def pair_stiffness(config, params):
@@ -73,13 +96,19 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
     friction = params["friction"] if config.friction else None
     eps_max = params["eps_max"] if config.breakage else None
     shear_in = shear if shear is not None else jnp.zeros((n_b, 3), dtype)
+    heat = (jnp.broadcast_to(thermal_strain(config, params), (n_b,))
+            if config.thermal_strain else None)
 
-    def one(e0, d, r0, vi, vj, wi, wj, ri, rj, mi, mj, k, k_s, z, ok, s_old):
+    def one(e0, d, r0, vi, vj, wi, wj, ri, rj, mi, mj, k, k_s, z, ok, s_old, th):
         g = pair_geometry(e0 + d, r0, vi, vj, wi, wj, ri, rj, mi, mj)
         # The stretch from the relative displacement alone: no cancellation of
         # |e0 + d| - |e0| in float32 (displacements are tiny next to d).
         dist = r0 - g.overlap
-        g = g._replace(overlap=-(2.0 * jnp.dot(e0, d) + jnp.dot(d, d)) / (dist + r0))
+        overlap = -(2.0 * jnp.dot(e0, d) + jnp.dot(d, d)) / (dist + r0)
+        if th is not None:
+            # The mechanical overlap: from the rest length r0 (1 + alpha_T dT).
+            overlap = overlap + th * r0
+        g = g._replace(overlap=overlap)
         approach = -jnp.dot(g.v_rel, g.n)
         c = dashpot_coefficient(z, g.reduced_mass, k) if config.dashpots else 0.0
         normal = k * g.overlap + c * approach
@@ -124,6 +153,7 @@ def bond_forces(config, params, disp, vel, omega, intact, shear, mass, dt):
         zeta,
         intact,
         shear_in,
+        heat,
     )
     f_i, t_i, t_j, ok, s_new, damp_i, slip, energy = res
     return BondOutput(

@@ -66,6 +66,9 @@ class MechConfig(StaticArrays):
         ``-params["ground_stiffness"] * u`` per component, are compiled in (Winkler
         springs, toe springs; ``with_params(ground_stiffness=...)`` turns them on).
         Their energy ``k u^2 / 2`` counts as elastic.
+      thermal_strain: the bonds' rest lengths carry the thermal strain
+        ``params["expansion"] * params["temperature_change"]`` (``with_params`` of
+        either turns it on; ``dshaft.contacts.bonds``).
       loads: applied loads.
       neighbour_capacity: slots per particle for unbonded contacts (0 = automatic).
       lattice_spacing: nominal spacing d for lattice scenes, m (0 otherwise).
@@ -93,6 +96,7 @@ class MechConfig(StaticArrays):
     gravity: bool = False
     viscous: bool = False
     ground: bool = False
+    thermal_strain: bool = False
     loads: tuple = ()
     neighbour_capacity: int = 0
     lattice_spacing: float = 0.0
@@ -124,11 +128,16 @@ class MechConfig(StaticArrays):
     def updated(self, updates: dict):
         """(config, updates) for ``scene.with_params(**updates)``: a scene model
         checks and normalises its own parameters (a list of ``Defect`` records
-        becomes its dicts, and the static kinds go into the model)."""
+        becomes its dicts, and the static kinds go into the model); the engine's
+        own parameters are checked against their schema entries (shape, limit)."""
         config = self
         if self.model is not None:
             model, updates = self.model.update(updates)
             config = dataclasses.replace(self, model=model)
+        else:
+            from dshaft.mechanics.terms import check_params
+
+            check_params(updates, self.n_particles, self.n_bonds)
         return config.for_params(updates), updates
 
     def for_params(self, names) -> "MechConfig":

@@ -38,9 +38,10 @@ from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
 from dshaft.mechanics import loads as ld
 from dshaft.mechanics import timestep
-from dshaft.mechanics.config import MechConfig, position
+from dshaft.mechanics.config import MechConfig, engine_params, position
 from dshaft.mechanics.driver import prepare
 from dshaft.mechanics.simulator import make_simulator
+from dshaft.mechanics.terms import check_params
 from dshaft.scene import Scene
 
 METHODS = ("viscous", "adaptive", "local")
@@ -165,6 +166,8 @@ def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
         raise InputError(f"max_iterations={max_iterations!r} must be a positive integer")
     if not isinstance(scene.config, MechConfig):
         raise InputError("dshaft.relax works on mechanics scenes only")
+    check_params(engine_params(scene.config, scene.params), scene.config.n_particles,
+                 scene.config.n_bonds)
     if restitution is not None:
         if method != "viscous":
             raise InputError("restitution= applies to method='viscous' only")

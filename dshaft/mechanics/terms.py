@@ -6,7 +6,9 @@ Inertia (``mass``), the bond law, each unbonded contact law of
 differ per node and per component (``per_component`` lays them out).
 ``scene_params`` is what builders call: the schema's defaults with the builder's
 values, plus the list of load amplitudes (``loads``: one ``{"amplitude",
-"duration"}`` dict per applied load, N per node or m/s, and s).
+"duration"}`` dict per applied load, N per node or m/s, and s). ``check_params``
+(``with_params``, ``dshaft.run``, ``dshaft.relax``) refuses a shape or a value
+(below a ``Param.minimum``) that the schema does not allow.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from dshaft import checks
 from dshaft import params as schema
+from dshaft._util import concrete
 from dshaft.contacts import LAWS, bonds
 from dshaft.errors import InputError
 from dshaft.params import Param
@@ -78,6 +82,19 @@ def check_shapes(params: dict, n_particles: int, n_bonds: int) -> None:
         if shape not in allowed:
             raise InputError(f"params[{name!r}] has shape {shape}; {name} ({p.doc}, "
                              f"{p.unit}) must be {' or '.join(allowed.values())}")
+
+
+def check_params(params: dict, n_particles: int, n_bonds: int) -> None:
+    """``check_shapes``, then InputError naming the first parameter below its
+    schema entry's ``minimum`` (its value and the limit). Values under ``jit``
+    (tracers without a value) are not checked."""
+    check_shapes(params, n_particles, n_bonds)
+    for name, p in schema.schema(KIND).items():
+        if p.minimum is None or name not in params:
+            continue
+        value = concrete(params[name])
+        if value is not None:
+            checks.at_least(name, value, p.minimum, "" if p.unit == "1" else p.unit)
 
 
 def per_component(value, dtype):

@@ -14,6 +14,17 @@ time and distance).
 * ``chain_*``: the undamped 100-ball chain against its exact modal solution (error
   and observed order of velocity Verlet), and the energy balance of the damped one.
 * ``love_weber_c11``: Love-Weber stress of a uniformly strained block, ``C11 = 2 kn/a``.
+* ``thermal_stress_*``: thermal strain in the bonds' rest lengths (``expansion``,
+  ``temperature_change``). ``thermal_stress_restrained``: a bar held along its axis
+  (periodic along z: its ends cannot move apart; its sides are free) heated by dT,
+  relaxed: axial stress against ``E alpha dT`` (``E = 4 kn/(3 a)`` along [100]), up
+  to the free surfaces' share, O(1/n^2) for n x n cells;
+  ``thermal_stress_restrained_block``: held in every direction (periodic on every
+  axis): ``E alpha dT/(1 - 2 nu) = 4 kn alpha dT/a``, exact.
+  ``thermal_stress_free``: a free block heated uniformly, relaxed: max |stress| /
+  (E alpha dT), no bond broken although the cut-off ``eps_max`` is half a bond's
+  thermal lengthening; ``thermal_stress_free_expansion``: its growth against
+  ``alpha dT`` along x, y and z.
 
 Cases whose figure is a maximum or an error over a whole record run with
 ``sample_every=1`` (every step recorded).
@@ -30,6 +41,7 @@ import numpy as np
 
 import dshaft
 from dshaft._util import cast
+from dshaft.mechanics.simulator import expected_path
 from dshaft.mechanics.stress import average_stress
 from dshaft.validation import plots as draw
 from dshaft.validation import reference
@@ -174,6 +186,85 @@ def stress_cases(fast: bool, plots: Path | None, dtype) -> list[Case]:
                       note="uniaxial strain 1e-7, C11 = 2 kn / a")]
 
 
+THERMAL = dict(spacing=0.05, kn=1e7, expansion=1e-5, temperature_change=20.0)
+HEATING_STEPS = 4
+
+
+def _heated_block(cells, periodic, eps_max=None):
+    p = THERMAL
+    scene = dshaft.scenes.fcc_block(cells=cells, spacing=p["spacing"], kn=p["kn"],
+                                    fixed="none", periodic=periodic, eps_max=eps_max)
+    return scene.with_params(expansion=p["expansion"],
+                             temperature_change=p["temperature_change"])
+
+
+def thermal_stress_cases(fast: bool, plots: Path | None, dtype) -> list[Case]:
+    """Thermal stress of restrained lattices and a free block heated uniformly."""
+    p = THERMAL
+    d, kn, alpha, dT = p["spacing"], p["kn"], p["expansion"], p["temperature_change"]
+    double = is_double(dtype)
+    tol = 1e-12 if double else 1e-5
+    youngs = reference.fcc_youngs_100(kn, d)
+    # Held along z only.
+    n = 4 if fast else 8
+    bar = _heated_block((n, n, 2), (False, False, True))
+    relaxed = dshaft.relax(bar, tol=tol, dtype=dtype)
+    volume = float(bar.config.n_bonds / 6 * d**3 / np.sqrt(2.0))
+    sigma = np.asarray(average_stress(bar, relaxed.state, volume=volume))
+    lateral = max(abs(sigma[0, 0]), abs(sigma[1, 1])) / (youngs * alpha * dT)
+    cases = [make_case(
+        "thermal_stress_restrained", -sigma[2, 2],
+        reference.fcc_restrained_thermal_stress(kn, d, alpha, dT, "uniaxial"), "Pa",
+        0.02, passed=None if relaxed.converged else False,
+        note=f"{n} x {n} cells periodic along z, heated {dT:g} K, alpha {alpha:g}/K, "
+             f"adaptive DR {relaxed.iterations} it; E alpha dT, E = 4 kn/(3 a); "
+             f"lateral |stress|/(E alpha dT) {lateral:.1e}; the free surfaces' share "
+             "falls as 1/n^2")]
+    # Held in every direction.
+    block = _heated_block((3, 3, 3), (True, True, True))
+    run = dshaft.run(block, n_steps=100, energy=False, dtype=dtype)
+    sigma = np.asarray(average_stress(block, run.final.state))
+    moved = float(np.abs(np.asarray(run.final.displacement)).max())
+    cases.append(make_case(
+        "thermal_stress_restrained_block", -sigma[2, 2],
+        reference.fcc_restrained_thermal_stress(kn, d, alpha, dT, "full"), "Pa",
+        1e-9 if double else 1e-5,
+        note=f"periodic on every axis, 100 steps ({run.summary['backend']}), max |u| "
+             f"{moved:.1e} m; E alpha dT/(1 - 2 nu) = 4 kn alpha dT/a"))
+    # Free, with a cut-off at half a bond's thermal lengthening, heated in
+    # increments, each relaxed from the last (a sudden heating's dynamic overshoot
+    # would crack the corners: not the quasi-static case).
+    m = 3 if fast else 6
+    free = _heated_block((m, m, m), (False, False, False), eps_max=0.5 * alpha * dT * d)
+    iterations = 0
+    with expected_path():
+        for step in range(1, HEATING_STEPS + 1):
+            free = free.with_params(temperature_change=dT * step / HEATING_STEPS)
+            relaxed = dshaft.relax(free, tol=tol, dtype=dtype)
+            free = free.with_state(relaxed.state)
+            iterations += relaxed.iterations
+    broken = int(np.sum(~np.asarray(relaxed.state.bond_intact)))
+    sigma = np.asarray(average_stress(free, relaxed.state))
+    ratio = float(np.abs(sigma).max() / (youngs * alpha * dT))
+    limit = 1e-9 if double else 1e-3
+    growth = np.ptp(np.asarray(relaxed.position), axis=0) / np.ptp(
+        free.config.reference, axis=0) - 1
+    worst = float(np.max(np.abs(growth / (alpha * dT) - 1)))
+    cases += [
+        make_case("thermal_stress_free", ratio, 0.0, "1", limit, rel_error=ratio,
+                  passed=ratio <= limit and broken == 0 and relaxed.converged,
+                  note=f"{4 * m**3} particles heated {dT:g} K in {HEATING_STEPS} "
+                       f"steps, adaptive DR ({iterations} it); max |stress|/(E alpha dT); "
+                       f"{broken} of {free.config.n_bonds} bonds broken (pass: 0) "
+                       "with eps_max half the thermal lengthening"),
+        make_case("thermal_stress_free_expansion", float(np.mean(growth)), alpha * dT,
+                  "1", 1e-8 if double else 1e-3, rel_error=worst,
+                  note="growth of the extent along x, y and z (worst) against "
+                       "alpha dT"),
+    ]
+    return cases
+
+
 PRODUCERS = [
     Producer(("stack_energy_initial", "stack_energy_drift", "stack_static_top",
               "stack_dr_speedup"), stack_cases),
@@ -181,4 +272,7 @@ PRODUCERS = [
     Producer(("chain_wave_error", "chain_wave_order", "chain_energy_balance"),
              chain_cases),
     Producer(("love_weber_c11",), stress_cases),
+    Producer(("thermal_stress_restrained", "thermal_stress_restrained_block",
+              "thermal_stress_free", "thermal_stress_free_expansion"),
+             thermal_stress_cases),
 ]

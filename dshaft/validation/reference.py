@@ -108,6 +108,26 @@ def fcc_c11(kn: float, spacing: float) -> float:
     return 2 * kn / (np.sqrt(2) * spacing)
 
 
+def fcc_youngs_100(kn: float, spacing: float) -> float:
+    """Young's modulus (Pa) along [100] of the central-spring FCC lattice:
+    ``(C11 - C12)(C11 + 2 C12)/(C11 + C12) = 4 kn/(3 a)`` with ``C11 = 2 kn/a``,
+    ``C12 = kn/a`` (PHYSICS.md section 2); its Poisson ratio is
+    ``C12/(C11 + C12) = 1/3``."""
+    return 4 * kn / (3 * np.sqrt(2) * spacing)
+
+
+def fcc_restrained_thermal_stress(kn: float, spacing: float, expansion: float,
+                                  temperature_change: float, restraint: str) -> float:
+    """Compressive stress (Pa, positive for heating) of the central-spring FCC
+    lattice heated by ``temperature_change`` K with expansion coefficient
+    ``expansion`` 1/K and held: ``restraint="uniaxial"`` (along [100] only, the
+    sides free) ``E alpha dT``; ``"full"`` (every direction) ``E alpha dT/(1 - 2
+    nu) = (C11 + 2 C12) alpha dT = 4 kn alpha dT/a``."""
+    youngs, nu = fcc_youngs_100(kn, spacing), 1.0 / 3.0
+    factor = {"uniaxial": 1.0, "full": 1.0 / (1.0 - 2.0 * nu)}[restraint]
+    return youngs * factor * expansion * temperature_change
+
+
 def p_wave_speed_100(spacing: float, kn: float, mass: float, ks: float = 0.0) -> float:
     """Long-wave P speed (m/s) along [100] of the FCC lattice:
     ``c_p = d sqrt((kn + ks) / m)`` (PHYSICS.md section 2)."""

@@ -17,7 +17,8 @@ division of each bond are done once, not from both ends.
 
 The law is the one of ``bonds.bond_forces`` without shear and breakage:
 ``N = k_n (d - |x_j - x_i|) + C v_approach``, ``C = 2 zeta sqrt(m* k_n)`` (seed
-eqs. 5.26 and 5.28), force on i ``-N n_ij``. The stretch is formed from the relative
+eqs. 5.26 and 5.28), force on i ``-N n_ij``; with thermal strain
+(``config.thermal_strain``) the rest length is ``d (1 + alpha_T dT)``. The stretch is formed from the relative
 displacement (``2 e.du + du.du``), never as the difference of two lengths, so it
 keeps its precision in float32. Which scenes it serves (a bonded "100" lattice whose
 bond table is every nearest-neighbour pair of its nodes, no shear springs, rotations
@@ -44,8 +45,11 @@ checkpointed chunk), and a 32k block with per-bond ``kn`` and ``damping`` steps 
 fast as with scalars. A scalar takes no gather at all (the kernels branch on it
 statically) and traces the same step as before. The springs-only reverse pass
 returns a per-bond ``kn``'s cotangent per family, which the gather's transpose
-scatters back to bond order. A per-bond rest length (a thermal strain) would
-enter the same way, in ``_spring_scale``.
+scatters back to bond order. The thermal strain ``alpha_T dT`` of the rest length
+(``bonds.thermal_strain``: a per-node ``temperature_change`` is averaged over each
+bond's ends in bond order) is such a field too: a scalar when ``expansion`` and
+``temperature_change`` are, else one array per family; it enters the spring's
+``1 - d'/r`` in ``_spring_scale`` and the reverse pass returns its cotangent.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dshaft.contacts.bonds import thermal_strain
 from dshaft.lattice import sublattice as sub
 from dshaft.lattice.sublattice import Family, Layout, from_sub, layout, scalar_to_sub, to_sub
 
@@ -73,6 +78,7 @@ class BondFields(NamedTuple):
 
     kn: Any  # N/m
     zeta: Any  # damping ratio; None without dashpots
+    heat: Any = None  # thermal strain alpha_T dT of the rest length; None without
 
 
 class _Field(NamedTuple):
@@ -158,11 +164,20 @@ def per_family(config, value, dtype):
 
 
 def bond_fields(config, params, dtype) -> BondFields:
-    """``params["kn"]`` and, with dashpots, ``params["damping"]`` for the kernels."""
+    """``params["kn"]`` and, with dashpots, ``params["damping"]``, with thermal
+    strain ``alpha_T dT`` (``_heat``), for the kernels."""
     zeta = None
     if getattr(config, "dashpots", True):
         zeta = per_family(config, params["damping"], dtype)
-    return BondFields(per_family(config, params["kn"], dtype), zeta)
+    return BondFields(per_family(config, params["kn"], dtype), zeta,
+                      _heat(config, params, dtype))
+
+
+def _heat(config, params, dtype):
+    """The bonds' thermal strain as the kernels take it, or None without."""
+    if not getattr(config, "thermal_strain", False):
+        return None
+    return per_family(config, thermal_strain(config, params), dtype)
 
 
 def _of(x, k: int):
@@ -223,12 +238,17 @@ def _zeros(lay: Layout, dtype):
     return [[jnp.zeros(lay.cells, dtype) for _ in range(3)] for _ in range(4)]
 
 
-def _spring_scale(lay: Layout, u: _Field, fam: Family, occ):
-    """Over the family's box: sep, dist and ``1 - d/r`` (as stretch / (r (r + d)),
-    free of cancellation), zero where the bond does not exist."""
+def _spring_scale(lay: Layout, u: _Field, fam: Family, occ, heat=None):
+    """Over the family's box: sep, dist and ``1 - d'/r`` (as stretch / (r (r + d)),
+    free of cancellation, less ``d heat / r``: the rest length ``d' = d (1 + heat)``
+    with the family's thermal strain ``heat``, or ``d`` for None), zero where the
+    bond does not exist."""
     box = _box(lay, fam)
     sep, dist, stretch = _geometry(lay, u, fam, box)
-    iso = _masked(stretch, _bonded(lay, fam, occ, box)) / (dist * (dist + lay.spacing))
+    d = lay.spacing
+    if heat is not None:
+        stretch = stretch - heat * d * (dist + d)
+    iso = _masked(stretch, _bonded(lay, fam, occ, box)) / (dist * (dist + d))
     return sep, dist, iso
 
 
@@ -239,6 +259,7 @@ def elastic_energy(config, params, disp) -> jax.Array:
     lay = layout(config)
     dtype = disp.dtype
     kn = per_family(config, params["kn"], dtype)
+    heat = _heat(config, params, dtype)
     u = _field(lay, to_sub(lay, disp))
     occ = _occupancy(lay, dtype)
     total = jnp.zeros((), dtype)
@@ -246,68 +267,80 @@ def elastic_energy(config, params, disp) -> jax.Array:
         box = _box(lay, fam)
         _, dist, stretch = _geometry(lay, u, fam, box)
         overlap = stretch / (dist + lay.spacing)
+        if heat is not None:
+            overlap = overlap - _of(heat, k) * lay.spacing
         stored = _masked(overlap * overlap, _bonded(lay, fam, occ, box))
         total = total + jnp.sum(kn[k] * stored if isinstance(kn, tuple) else stored)
     return 0.5 * (total if isinstance(kn, tuple) else kn * total)
 
 
-def _spring_forces(lay: Layout, kn, u):
+def _spring_forces(lay: Layout, kn, heat, u):
     """Spring bond forces [basis][component] from displacement arrays (``kn`` a
-    scalar or ``per_family`` arrays), with a hand-written reverse pass: the
-    transpose of the bond law is the same stencil applied to the cotangent (each
-    bond's stiffness matrix is symmetric), one pass instead of the autodiff
-    transpose of every slice and product."""
+    scalar or ``per_family`` arrays, ``heat`` the thermal strain likewise or None),
+    with a hand-written reverse pass: the transpose of the bond law is the same
+    stencil applied to the cotangent (each bond's stiffness matrix is symmetric),
+    one pass instead of the autodiff transpose of every slice and product."""
     dtype = u[0][0].dtype
-    per_bond = isinstance(kn, tuple)
 
-    def forward(kn, u):
+    def forward(kn, heat, u):
         u = _field(lay, u)
         occ = _occupancy(lay, dtype)
         out = _zeros(lay, dtype)
         for k, fam in enumerate(lay.families):
-            _, _, iso = _spring_scale(lay, u, fam, occ)
-            # kn (1 - d/r) sep
+            _, _, iso = _spring_scale(lay, u, fam, occ, _of(heat, k))
+            # kn (1 - d'/r) sep
             _apply(lay, u, fam, _unbox(lay, fam, _of(kn, k) * iso), out)
         return sub.tuples(out)
 
     # Every array goes in as an argument: a custom_vjp must not close over tracers.
     @jax.custom_vjp
-    def springs(kn, u):
-        return forward(kn, u)
+    def springs(kn, heat, u):
+        return forward(kn, heat, u)
 
-    def fwd(kn, u):
-        return forward(kn, u), (kn, u)
+    def fwd(kn, heat, u):
+        return forward(kn, heat, u), (kn, heat, u)
 
     def bwd(res, g):
-        # f_i = kn phi(sep), f_j = -kn phi(sep), sep = u_j - u_i + e, with
-        # d phi / d sep = K = (1 - d/r) I + d sep sep^T / r^3 (symmetric), so
-        # u_bar_i += kn K dg and u_bar_j -= kn K dg, dg = g_j - g_i, and
-        # kn_bar = -(1 - d/r) sep . dg per bond (summed for a scalar kn).
-        kn, u = res
+        # f_i = kn phi(sep), f_j = -kn phi(sep), sep = u_j - u_i + e, with the rest
+        # length d' = d (1 + heat) and d phi / d sep = K = (1 - d'/r) I
+        # + d' sep sep^T / r^3 (symmetric), so u_bar_i += kn K dg and
+        # u_bar_j -= kn K dg, dg = g_j - g_i; kn_bar = -(1 - d'/r) sep . dg and
+        # heat_bar = kn d sep . dg / r per bond (summed for a scalar).
+        kn, heat, u = res
         u, g = _field(lay, u), _field(lay, g)
         occ = _occupancy(lay, dtype)
         u_bar = _zeros(lay, dtype)
-        kn_bar = [] if per_bond else jnp.zeros((), dtype)
+        kn_bar, heat_bar = [], []
         for k, fam in enumerate(lay.families):
             box = _box(lay, fam)
-            sep, dist, iso = _spring_scale(lay, u, fam, occ)
+            heat_f = _of(heat, k)
+            sep, dist, iso = _spring_scale(lay, u, fam, occ, heat_f)
             dg = [sub.read(g.padded[fam.j][c], fam.delta)[box] - g.here[fam.i][c][box]
                   for c in range(3)]
+            bonded = _bonded(lay, fam, occ, box)
             sep_dg = sep[0] * dg[0] + sep[1] * dg[1] + sep[2] * dg[2]
-            aniso = _masked(lay.spacing * sep_dg, _bonded(lay, fam, occ, box)) / (
-                dist * dist * dist)
-            if per_bond:
-                kn_bar.append(-(iso * sep_dg))  # (zero where the bond does not exist)
-            else:
-                kn_bar = kn_bar - jnp.sum(iso * sep_dg)
-            # kn K dg = kn iso dg + kn aniso sep at each end (sep, dg both flip sign).
+            rest = lay.spacing if heat is None else lay.spacing * (1.0 + heat_f)
+            aniso = _masked(rest * sep_dg, bonded) / (dist * dist * dist)
+            kn_bar.append(-(iso * sep_dg))  # (zero where the bond does not exist)
             kn_f = _of(kn, k)
+            if heat is not None:
+                heat_bar.append(_masked(kn_f * lay.spacing * sep_dg, bonded) / dist)
+            # kn K dg = kn iso dg + kn aniso sep at each end (sep, dg both flip sign).
             _apply(lay, g, fam, _unbox(lay, fam, kn_f * iso), u_bar, rest=False)
             _apply(lay, u, fam, _unbox(lay, fam, kn_f * aniso), u_bar)
-        return tuple(kn_bar) if per_bond else kn_bar, sub.tuples(u_bar)
+        return (_like(kn, kn_bar), None if heat is None else _like(heat, heat_bar),
+                sub.tuples(u_bar))
 
     springs.defvjp(fwd, bwd)
-    return springs(kn, sub.tuples(u))
+    return springs(kn, heat, sub.tuples(u))
+
+
+def _like(value, per_family_parts):
+    """A cotangent shaped as ``value``: the per-family parts as a tuple, or their
+    sum for a scalar."""
+    if isinstance(value, tuple):
+        return tuple(per_family_parts)
+    return sum(jnp.sum(x) for x in per_family_parts)
 
 
 def sub_forces(lay: Layout, bonds: BondFields, u, w, m):
@@ -317,10 +350,10 @@ def sub_forces(lay: Layout, bonds: BondFields, u, w, m):
     sites). Returns (force, damping) as [basis][component] arrays, damping None
     without dashpots."""
     dtype = u[0][0].dtype
-    kn, zeta = bonds
+    kn, zeta, heat = bonds
     if w is None:
         # Springs only: the kernel with the hand-written reverse pass.
-        return _spring_forces(lay, kn, u), None
+        return _spring_forces(lay, kn, heat, u), None
     u, w = _field(lay, u), _field(lay, w)
     occ = _occupancy(lay, dtype)
     per_site = isinstance(m, (list, tuple))
@@ -333,7 +366,7 @@ def sub_forces(lay: Layout, bonds: BondFields, u, w, m):
     for k, fam in enumerate(lay.families):
         kn_f, zeta_f = _of(kn, k), _of(zeta, k)
         box = _box(lay, fam)
-        sep, dist, iso = _spring_scale(lay, u, fam, occ)
+        sep, dist, iso = _spring_scale(lay, u, fam, occ, _of(heat, k))
         bonded = _bonded(lay, fam, occ, box)
         # The normal force k eps + C v_approach of the bond (5.26, 5.28), per unit
         # of sep on the i end; v_approach = -rel / dist.
