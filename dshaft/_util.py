@@ -47,7 +47,13 @@ def cast(tree, dtype):
     def one(x):
         if isinstance(x, jax.core.Tracer):
             return x
-        if isinstance(x, (np.ndarray, np.floating, float, jax.Array)):
+        if isinstance(x, (np.ndarray, np.floating, float)):
+            # Converted on the host and put on the device as is: no compiled
+            # conversion per array shape.
+            x = np.asarray(x)
+            return jax.device_put(x.astype(dtype) if np.issubdtype(x.dtype, np.floating)
+                                  else x)
+        if isinstance(x, jax.Array):
             if jnp.issubdtype(jnp.result_type(x), jnp.floating):
                 return jnp.asarray(x, dtype)
             return jnp.asarray(x)

@@ -13,6 +13,11 @@ class StabilityError(InputError):
     """A time step above the critical step of the scene."""
 
 
+class MemoryLimitError(InputError):
+    """A scene or run that would not fit in memory: the message names the estimate,
+    the memory available and how to shrink the scene (``dshaft.memory``)."""
+
+
 class SimulationError(RuntimeError):
     """A run that blew up (NaN/Inf) or could not continue.
 

@@ -17,6 +17,7 @@ import dataclasses
 
 import numpy as np
 
+from dshaft import memory
 from dshaft.errors import InputError
 
 SQRT2 = np.sqrt(2.0)
@@ -165,6 +166,7 @@ def fcc_box(
     cubic = corners @ rot / unit  # rotated -> cubic frame, in half-cell units
     lo = np.floor(cubic.min(0)) - 1
     hi = np.ceil(cubic.max(0)) + 1
+    _check_memory(cells, orientation, np.prod(hi - lo + 1))
     axes = [np.arange(lo[k], hi[k] + 1, dtype=np.int64) for k in range(3)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
     grid = grid[grid.sum(1) % 2 == 0]
@@ -185,6 +187,25 @@ def fcc_box(
         box=box,
         periodic=tuple(bool(p) for p in periodic),
     )
+
+
+def nodes_per_cell(orientation: str) -> int:
+    """Nodes in one generating cell of ``fcc_box``: 4 for "100", 2 otherwise (FCC
+    has one node per two half-cell units of volume)."""
+    volume = abs(np.linalg.det(_CELL_VECTORS[orientation]))
+    return round(volume / 2 / _CELL_LAYERS[orientation])
+
+
+def _check_memory(cells, orientation, n_candidates) -> None:
+    """Refuse a block whose layout cannot fit in host memory (``dshaft.memory``)
+    before its candidate grid is allocated."""
+    n_nodes = nodes_per_cell(orientation) * float(np.prod(np.array(cells, float)))
+    # (every node bonds to at most 6 neighbours listed once)
+    need = memory.lattice_bytes(float(n_candidates), n_nodes, 6 * n_nodes)
+    memory.require(
+        f"an FCC block of {'x'.join(str(c) for c in cells)} cells ({n_nodes:.3g} nodes)",
+        need, memory.host_available(), "host memory to lay out",
+        "use a coarser spacing or a smaller block")
 
 
 def _bonds(points, rot, unit, box, periodic):
@@ -227,6 +248,9 @@ def _bonds(points, rot, unit, box, periodic):
 
 def chain(n: int, spacing: float) -> Lattice:
     """A straight line of ``n`` nodes along z from the origin, bonded to neighbours."""
+    memory.require(f"a chain of {n} nodes", memory.lattice_bytes(0, n, n),
+                   memory.host_available(), "host memory to lay out",
+                   "use fewer nodes")
     position = np.zeros((n, 3))
     position[:, 2] = spacing * np.arange(n)
     idx = np.arange(n - 1, dtype=np.int64)

@@ -14,11 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from dshaft import checks
-from dshaft.errors import InputError
 from dshaft.mechanics.config import MechConfig, initial_state
 from dshaft.mechanics.terms import scene_params
 from dshaft.scene import Scene
-from dshaft.scenes.simple import _args, _count, _triple, _zeta
+from dshaft.scenes.simple import _args, _count, _triple, contact_damping
 
 __all__ = ["granular_pack"]
 
@@ -50,18 +49,8 @@ def granular_pack(cells=(8, 8, 8), radius: float = 0.005, gap: float = 0.2,
     checks.in_range("polydispersity", polydispersity, 0.0, 1.0, high_open=True)
     checks.non_negative("velocity", velocity, "m/s")
     checks.positive("density", density, "kg/m^3")
-    checks.choice("contact", contact, ["hertz", "linear"])
-    checks.restitution(restitution)
     checks.non_negative("gravity", gravity, "m/s^2")
-    if contact == "linear":
-        if kn is None:
-            raise InputError("contact='linear' needs kn (N/m), e.g. kn=1e5")
-        checks.positive("kn", kn, "N/m")
-        zeta = _zeta(restitution)
-    else:
-        checks.positive("youngs", youngs, "Pa")
-        checks.in_range("poisson", poisson, -1.0, 0.5, low_open=True, high_open=True)
-        zeta = float(np.sqrt(5.0 / 6.0)) * _zeta(restitution)
+    zeta = contact_damping(contact, restitution, kn, youngs, poisson)
     shape = tuple(_count("cells", c, 1) for c in _triple("cells", cells))
     n = int(np.prod(shape))
     rng = np.random.default_rng(int(seed))

@@ -8,11 +8,12 @@ bottom; z is up.
 
 from __future__ import annotations
 
-import numpy as np
-
 import dataclasses
 
-from dshaft import checks, lattice
+import jax
+import numpy as np
+
+from dshaft import checks, lattice, memory
 from dshaft.contacts.kinematics import damping_ratio_from_restitution
 from dshaft.errors import InputError
 from dshaft.mechanics.config import Load, MechConfig, initial_state
@@ -23,8 +24,12 @@ from dshaft.scene import Scene
 BUILDERS = ("ball_stack", "ball_chain", "fcc_block", "binary_collision")
 
 
+# (one compiled program for the formula, not one per operation run eagerly)
+_damping_ratio = jax.jit(damping_ratio_from_restitution)
+
+
 def _zeta(e: float) -> float:
-    return float(damping_ratio_from_restitution(np.float64(e)))
+    return float(_damping_ratio(np.float64(e)))
 
 
 def _args(**kwargs):
@@ -47,6 +52,8 @@ def ball_stack(n_balls: int = 9, diameter: float = 1.0, mass: float = 1.5708,
     checks.restitution(restitution)
     checks.non_negative("gravity", gravity, "m/s^2")
     n = int(n_balls)
+    memory.require(f"a stack of {n} balls", memory.lattice_bytes(0, n, 0),
+                   memory.host_available(), "host memory to lay out", "use fewer balls")
     ref = np.zeros((n, 3))
     ref[:, 2] = diameter * np.arange(n)
     fixed = np.zeros(n, bool)
@@ -213,6 +220,22 @@ def fcc_block(cells=(4, 4, 4), spacing: float = 0.05, density: float = 2400.0,
     return Scene(config, params, initial_state(lat.n_nodes, lat.n_bonds, None, shear, rot))
 
 
+def contact_damping(contact: str, restitution: float, kn, youngs, poisson) -> float:
+    """The damping ratio of an unbonded contact law for ``restitution``, after
+    checking the law's own parameters: "linear" needs ``kn`` (exact, 5.28);
+    "hertz" ``youngs``/``poisson`` (the LIGGGHTS mapping sqrt(5/6) zeta(e))."""
+    checks.choice("contact", contact, ["hertz", "linear"])
+    checks.restitution(restitution)
+    if contact == "linear":
+        if kn is None:
+            raise InputError("contact='linear' needs kn (N/m), e.g. kn=1e5")
+        checks.positive("kn", kn, "N/m")
+        return _zeta(restitution)
+    checks.positive("youngs", youngs, "Pa")
+    checks.in_range("poisson", poisson, -1.0, 0.5, low_open=True, high_open=True)
+    return float(np.sqrt(5.0 / 6.0)) * _zeta(restitution)
+
+
 def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: float = 1.0,
                      contact: str = "hertz", youngs: float = 7e10, poisson: float = 0.22,
                      restitution: float = 1.0, kn: float | None = None) -> Scene:
@@ -232,17 +255,7 @@ def binary_collision(radius: float = 0.01, density: float = 2500.0, velocity: fl
     checks.positive("radius", radius, "m")
     checks.positive("density", density, "kg/m^3")
     checks.positive("velocity", velocity, "m/s")
-    checks.choice("contact", contact, ["hertz", "linear"])
-    checks.restitution(restitution)
-    if contact == "linear":
-        if kn is None:
-            raise InputError("contact='linear' needs kn (N/m), e.g. kn=1e5")
-        checks.positive("kn", kn, "N/m")
-        zeta = _zeta(restitution)
-    else:
-        checks.positive("youngs", youngs, "Pa")
-        checks.in_range("poisson", poisson, -1.0, 0.5, low_open=True, high_open=True)
-        zeta = float(np.sqrt(5.0 / 6.0)) * _zeta(restitution)
+    zeta = contact_damping(contact, restitution, kn, youngs, poisson)
     mass = density * 4.0 / 3.0 * np.pi * radius**3
     ref = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 2.0 * radius]])
     vel = np.array([[0.0, 0.0, 0.5 * velocity], [0.0, 0.0, -0.5 * velocity]])
