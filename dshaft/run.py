@@ -7,6 +7,7 @@ thermal scenes (``ThermalConfig``) to ``dshaft.thermal.run.run_thermal``.
 from __future__ import annotations
 
 from dshaft.errors import InputError
+from dshaft.mechanics import sharding
 from dshaft.mechanics.config import MechConfig
 from dshaft.mechanics.driver import run_mechanics
 from dshaft.result import Result
@@ -41,9 +42,17 @@ def run(scene: Scene, duration=None, n_steps=None, dt=None, **kwargs) -> Result:
     ``snapshot_path`` (a .pvd for VTK XML, a .xmf for XDMF + HDF5) or, without it,
     to ``<output stem>_snapshots.pvd`` beside ``output`` (see ``dshaft.snapshots``;
     an interrupted or failed run keeps the snapshots written so far).
+    ``devices``: mechanics lattices (bonded, no unbonded contacts) only: run on that
+    many devices (an int, or "all"), the arrays split along z
+    (``dshaft.mechanics.sharding``); the default 1 runs on one device as always.
     """
     driver = DRIVERS.get(type(scene.config))
     if driver is None:
         raise InputError(f"dshaft.run has no driver for a {type(scene.config).__name__} "
                          "scene")
+    if driver is not run_mechanics and "devices" in kwargs:
+        if sharding.device_count(kwargs.pop("devices")) != 1:
+            raise InputError(f"devices > 1: {type(scene.config).__name__} scenes do not "
+                             "run sharded yet (bonded mechanics lattices do); use "
+                             "devices=1")
     return driver(scene, duration=duration, n_steps=n_steps, dt=dt, **kwargs)

@@ -31,6 +31,7 @@ from dshaft.bench import (
     precision,
     setup,
     shaft,
+    sharding,
     specialisation,
     thermal,
     throughput,
@@ -96,4 +97,6 @@ def core_sections(sizes: Sequence[int] | None = None) -> list[Section]:
                 granular.section),
         Section("setup", "Setup time against N (time step, compiles) beside a "
                 "1000-step run", setup.section),
+        Section("sharding", "One lattice across 1, 2, 4 host devices: weak and "
+                "strong scaling, communication", sharding.section),
     ]

@@ -20,16 +20,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import checks, neighbors
+from dshaft import checks, memory, neighbors
 from dshaft import snapshots as snapshot_io
 from dshaft._util import cast, concrete, working_dtype
 from dshaft.contacts.unbonded import grow, init_contacts
 from dshaft.errors import InputError, SimulationError
-from dshaft.mechanics import energy, timestep
+from dshaft.mechanics import energy, sharding, timestep
 from dshaft.mechanics import loads as ld
 from dshaft.mechanics.config import MechState, engine_params, position
 from dshaft.mechanics.simulator import Simulator, make_simulator
-from dshaft.mechanics.terms import check_shapes
+from dshaft.mechanics.terms import check_params
 from dshaft.result import FinalState, HostLoop, Result
 from dshaft.rollout import compiled_rollout
 from dshaft.scene import Scene
@@ -42,7 +42,7 @@ DEFAULT_SAMPLES = 100
 RECEIVER_QUANTITIES = ("position", "displacement", "velocity", "acceleration", "force")
 RUN_ARGUMENTS = ("duration", "n_steps", "dt", "receivers", "sample_every", "energy",
                  "output", "progress", "safety", "dtype", "kernel", "snapshots",
-                 "snapshot_path")
+                 "snapshot_path", "devices")
 
 
 @functools.lru_cache(maxsize=64)
@@ -191,10 +191,24 @@ def _overflowed(state) -> bool:
     return bool(flag) if flag is not None else False
 
 
+def _check_memory(config, sim: Simulator, dtype) -> None:
+    """Refuse a run that cannot fit in the memory of the device it runs on, before
+    anything goes there (``dshaft.memory``)."""
+    need = memory.run_bytes(config.n_particles, config.n_bonds, jnp.dtype(dtype).itemsize,
+                            stencil=sim.backend.kernel == "stencil",
+                            rotations=config.rotations, shear=config.shear)
+    memory.require(
+        f"a run of {config.n_particles} particles and {config.n_bonds} bonds "
+        f"({sim.backend.describe()}, {jnp.dtype(dtype).name})", need,
+        *memory.device_available(), "use a coarser spacing or a smaller scene"
+        + ("" if jnp.dtype(dtype).itemsize == 4 else ", or float32"))
+
+
 def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=None,
                   sample_every=None, energy=True, output=None, progress: bool = False,
                   safety: float | None = None, dtype=None, kernel: str = "auto",
-                  probes=None, snapshots=None, snapshot_path=None, **kwargs) -> Result:
+                  probes=None, snapshots=None, snapshot_path=None, devices=1,
+                  **kwargs) -> Result:
     """Run a mechanics scene forward; see ``dshaft.run``."""
     if kwargs:
         checks.unknown_keys("dshaft.run arguments", kwargs, RUN_ARGUMENTS)
@@ -202,12 +216,18 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
         raise InputError("probes are for thermal scenes; use receivers for mechanics")
     config = scene.config
     engine = engine_params(config, scene.params)
-    check_shapes(engine, config.n_particles, config.n_bonds)
+    check_params(engine, config.n_particles, config.n_bonds)
     spec = _receiver_spec(config, receivers)
     terms = _energy_terms(energy)
     dtype = working_dtype(dtype)
     if safety is None:
         safety = getattr(config.model, "safety", DEFAULT_SAFETY)
+    # The dashpots' dissipated work only where a recorded term needs it.
+    sim = make_simulator(config, engine, kernel,
+                         dissipation=bool({"dissipated", "total"} & set(terms)))
+    n_devices = sharding.device_count(devices)
+    sharding.check_scene(config, sim.backend, n_devices)
+    _check_memory(config, sim, dtype)
     dt_used, h_crit = timestep.choose_time_step(config, engine, dt, safety,
                                                 scene.state.velocity)
     # A scene model may record more densely by default (an echo record needs
@@ -215,14 +235,17 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
     plan = _plan(duration, n_steps, dt_used, sample_every,
                  getattr(config.model, "samples", DEFAULT_SAMPLES))
     interval, snap_path = snapshot_io.resolve(snapshots, snapshot_path, output, "steps")
-    # The dashpots' dissipated work only where a recorded term needs it.
-    sim = make_simulator(config, engine, kernel,
-                         dissipation=bool({"dissipated", "total"} & set(terms)))
+    if n_devices > 1:  # (one lattice across devices: ``dshaft.mechanics.sharding``)
+        engine = sharding.replicate(engine, n_devices)
     params, state = prepare(scene, dtype, sim, engine)
+    if n_devices > 1:
+        sim, state = sharding.distribute(config, sim, state, n_devices)
     observe = observer(sim, config, spec, terms)
-    dt_arr = jnp.asarray(dt_used, dtype)
-    # (jitted: observing eagerly would cost a tenth of a 1000-step run at 32k)
-    records = [jax.tree_util.tree_map(lambda x: x[None], jax.jit(observe)(params, state))]
+    dt_arr = cast(dt_used, dtype)
+    # (jitted: observing eagerly would cost a tenth of a 1000-step run at 32k; the
+    # same program gives the final state's stored energy and positions)
+    first_and_last = _snapshot(sim, observe, terms)
+    records = [first_and_last(params, state, config.reference)[0]]
     extra, steps_done = 0, 0
     # (snapshots: each piece ends at a snapshot step; see snapshot_io.split_chunks)
     pieces = snapshot_io.split_chunks([
@@ -252,7 +275,7 @@ def run_mechanics(scene: Scene, duration=None, n_steps=None, dt=None, receivers=
                 snapshot_io.write_state(series, config, state)
             loop.update(size if keep else 0)
     result = _result(scene, sim, params, records, dt_used, h_crit, state, spec,
-                     loop.interrupted)
+                     loop.interrupted, first_and_last)
     if output is not None:
         result.save(output)
     return result
@@ -294,14 +317,37 @@ def _stored_energy(sim: Simulator):
     return jax.jit(lambda params, state: sim.energies(params, state, ("elastic",))["elastic"])
 
 
+@functools.lru_cache(maxsize=64)
+def _snapshot(sim: Simulator, observe, terms: tuple):
+    """Jitted ``(params, state, reference) -> (observation with a leading axis of one
+    sample, elastic energy, absolute positions)``: the initial record, and at the
+    end the final state's stored energy and positions, from one compiled program
+    per scene size (the reference positions are an argument, not a constant)."""
+
+    def snapshot(params, state, reference):
+        obs = observe(params, state)
+        elastic = (obs["energy"]["elastic"] if "elastic" in terms
+                   else sim.energies(params, state, ("elastic",))["elastic"])
+        disp = state.displacement
+        return (jax.tree_util.tree_map(lambda x: x[None], obs), elastic,
+                reference.astype(disp.dtype) + disp)  # (= config.position)
+
+    return jax.jit(snapshot)
+
+
 def _result(scene, sim, params, records, dt, h_crit, state: MechState, spec,
-            interrupted) -> Result:
+            interrupted, snapshot=None) -> Result:
     config = scene.config
     obs = jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs), *records)
     # The step leaves the stencil's bond energy to ``energies``: the final state
     # carries the full stored energy.
-    state = state._replace(elastic=_stored_energy(sim)(params, state))
-    final = FinalState(position=position(config, state), velocity=state.velocity,
+    if snapshot is None:
+        state = state._replace(elastic=_stored_energy(sim)(params, state))
+        pos = position(config, state)
+    else:
+        _, elastic, pos = snapshot(params, state, config.reference)
+        state = state._replace(elastic=elastic)
+    final = FinalState(position=pos, velocity=state.velocity,
                        displacement=state.displacement,
                        angular_velocity=state.angular_velocity,
                        bond_intact=state.bond_intact, time=state.time, state=state)
