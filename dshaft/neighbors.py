@@ -67,6 +67,30 @@ def _cell_box(position: np.ndarray, reach: float, cells: bool | None):
     return low - reach, tuple(float(b) for b in box)
 
 
+def pairs_within(radius, position, factor: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j), i < j, of every pair of spheres closer than ``factor (r_i + r_j)``
+    at ``position`` (N, 3) m: host arrays, from the same candidate search as the
+    contact list (a cell list from ``CELL_LIST_MIN`` spheres, so O(N) memory and
+    time), the distances then checked in float64."""
+    radius = np.asarray(radius, np.float64)
+    pos = np.asarray(position, np.float64)
+    n = radius.shape[0]
+    if n < 2:
+        none = np.zeros(0, np.int64)
+        return none, none
+    # (a hair beyond the largest reach: the candidates may be found in float32)
+    reach = 2.0 * float(factor) * float(radius.max()) * (1.0 + 1e-5)
+    corner, box = _cell_box(pos, reach, None)
+    table = _neighbour_fn(reach, 0.0, box).allocate(jnp.asarray(pos - corner))
+    idx = np.asarray(table.idx)
+    i = np.broadcast_to(np.arange(n)[:, None], idx.shape)
+    keep = (idx < n) & (i < idx)
+    i, j = i[keep], idx[keep]
+    dist = np.linalg.norm(pos[j] - pos[i], axis=1)
+    close = dist < factor * (radius[i] + radius[j])
+    return i[close].astype(np.int64), j[close].astype(np.int64)
+
+
 def contact_cutoff(radius: np.ndarray) -> tuple[float, float]:
     """(cutoff, skin) for spheres of these radii: touching pairs are always listed."""
     r_max = float(np.max(radius))

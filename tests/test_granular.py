@@ -63,3 +63,22 @@ def test_granular_bench_row_counts_the_grid_contacts():
     for key in ("build_s", "rebuild_s", "step_s", "particle_steps_per_s"):
         assert row[key] > 0
     assert isinstance(row["lammps_step_s"], (float, str))
+
+
+@pytest.mark.parametrize("threshold", [10**9, 0], ids=["all_pairs", "cell_list"])
+def test_critical_step_candidates_match_brute_force_without_an_n_by_n_table(
+        monkeypatch, threshold):
+    """The critical time step's contact candidates (pairs closer than 1.5 (r_i +
+    r_j)) come from the neighbour search: the same pairs as an N x N comparison,
+    on a polydisperse pack, by all pairs and by the cell list."""
+    from dshaft.mechanics import timestep
+
+    monkeypatch.setattr(neighbors, "CELL_LIST_MIN", threshold)
+    scene = dshaft.scenes.granular_pack(cells=(7, 7, 7), gap=0.05, polydispersity=0.4,
+                                        seed=4)
+    i, j, unit = timestep._contact_candidates(scene.config)
+    ref, r = scene.config.reference, scene.config.radius
+    d = np.linalg.norm(ref[:, None] - ref[None], axis=-1)
+    bi, bj = np.nonzero(np.triu(d < 1.5 * (r[:, None] + r[None]), 1))
+    assert len(bi) > scene.n_particles and set(zip(i, j)) == set(zip(bi, bj))
+    np.testing.assert_allclose(np.linalg.norm(unit, axis=1), 1.0, rtol=1e-12)

@@ -197,14 +197,6 @@ def test_a_run_that_cannot_fit_is_refused_naming_estimate_and_memory(monkeypatch
     assert dshaft.run(scene, n_steps=2).summary["n_steps"] == 2
 
 
-def test_the_contact_search_is_refused_where_it_cannot_fit(monkeypatch):
-    scene = scenes.ball_stack()
-    monkeypatch.setattr(memory, "host_available", lambda: 1000)
-    timestep._cached_step.cache_clear()
-    with pytest.raises(MemoryLimitError, match="contact search over 9 particles"):
-        timestep.critical_time_step(scene.config, scene.params)
-
-
 def test_estimates_grow_with_the_scene_and_fit_small_ones():
     small = memory.run_bytes(1000, 6000, 8, stencil=True)
     assert memory.run_bytes(2000, 12000, 8, stencil=True) > small

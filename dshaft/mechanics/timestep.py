@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import memory
+from dshaft import neighbors
 from dshaft._util import concrete
 from dshaft.contacts import LAWS, bonds
 from dshaft.errors import StabilityError
@@ -49,19 +49,12 @@ BOUND_TOL = 0.01
 
 
 def _contact_candidates(config):
-    """(i, j, unit vector) of every unbonded pair within reach at the start."""
+    """(i, j, unit vector) of every unbonded pair within reach at the start:
+    closer than 1.5 (r_i + r_j), found in O(N) by ``neighbors.pairs_within``."""
     ref = config.reference
-    n = ref.shape[0]
-    # (an N x N search: refused before it is allocated where it cannot fit)
-    memory.require(f"the critical time step's contact search over {n} particles "
-                   "(an N x N table)", 48 * n * n, memory.host_available(),
-                   "host memory", "use fewer particles")
-    radius = config.radius
-    diff = ref[None, :, :] - ref[:, None, :]
-    dist = np.linalg.norm(diff, axis=-1)
-    reach = radius[:, None] + radius[None, :]
-    i, j = np.nonzero(np.triu(dist < 1.5 * reach, 1))
-    return i, j, diff[i, j] / dist[i, j, None]
+    i, j = neighbors.pairs_within(config.radius, ref, 1.5)
+    diff = ref[j] - ref[i]
+    return i, j, diff / np.linalg.norm(diff, axis=1, keepdims=True)
 
 
 def _pairs(config, params, velocity):
