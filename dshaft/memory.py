@@ -9,9 +9,7 @@ Where it is checked:
   a lattice (the candidate grid, the nodes and the bond table), in host memory;
 - ``run_bytes``: ``dshaft.run`` on a mechanics scene, before its arrays go to the
   device (state, kernel arrays, the compiled step's temporaries), in the memory of
-  the device the run uses: an accelerator's own, or the host's on CPU;
-- the critical time step's N x N contact search of an unbonded scene
-  (``dshaft.mechanics.timestep``).
+  the device the run uses: an accelerator's own, or the host's on CPU.
 
 The costs per candidate point, node and bond are calibrated on the peak resident
 memory measured on CPU for FCC blocks of 55k to 864k nodes on each kernel

@@ -32,7 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dshaft import neighbors, scenes
+from dshaft import memory, neighbors, scenes
 from dshaft.bench.peers import preload_mpi
 from dshaft.bench.timing import best_of, memory_mb
 from dshaft.bench.workloads import forward
@@ -52,17 +52,6 @@ def pack(n: int):
                                 polydispersity=0.0, youngs=YOUNGS,
                                 poisson=POISSON, density=DENSITY,
                                 restitution=RESTITUTION)
-
-
-def _available_mb() -> float:
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return float("inf")
 
 
 def size_row(n: int) -> dict:
@@ -85,10 +74,11 @@ def size_row(n: int) -> dict:
     moved = jnp.asarray(pos)
     rebuild = jax.jit(neighbors.update).lower(stale, moved).compile()
     row["list_mb"] = memory_mb(rebuild)
-    need = 3.0 * (row["list_mb"] or 0.0)  # the rebuild, the step's own list, margin
-    if need > _available_mb():
-        row["skipped"] = (f"the rollout needs ~{need / 1024:.1f} GiB, "
-                          f"{_available_mb() / 1024:.1f} GiB available")
+    need = 3.0 * (row["list_mb"] or 0.0) * 2**20  # the rebuild, the step's list, margin
+    available = memory.host_available()
+    if available is not None and need > available:
+        row["skipped"] = (f"the rollout needs ~{memory.gib(need)} GiB, "
+                          f"{memory.gib(available)} GiB available")
         return row
     timing = best_of(rebuild, (stale, moved), 2)
     assert not bool(neighbors.overflowed(timing.output)), "rebuild overflowed"

@@ -19,13 +19,13 @@ extrapolated from ``step_s``; ``setup_share`` = setup_s / run_1000_s.
 from __future__ import annotations
 
 import contextlib
-import time
 from collections.abc import Sequence
 
 import jax
 import jax.monitoring
 
 import dshaft
+from dshaft.bench.timing import best_of
 from dshaft.bench.workloads import cells_for
 from dshaft.mechanics import timestep
 from dshaft.mechanics.config import engine_params
@@ -66,9 +66,9 @@ def counting_compiles():
 
 
 def _wall(fn):
-    start = time.perf_counter()
-    out = jax.block_until_ready(fn())
-    return time.perf_counter() - start, out
+    """(seconds, output) of one call of ``fn``, compilation included."""
+    timing = best_of(fn, (), 1, warmup=False)
+    return timing.seconds, timing.output
 
 
 def setup_case(n_particles: int, steps: int) -> dict:

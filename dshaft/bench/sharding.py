@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dshaft.bench.timing import best_of
-from dshaft.bench.workloads import DT, observe_time, workload_block
+from dshaft.bench.workloads import DT, forward, workload_block
 
 DEVICES = (1, 2, 4)
 QUICK_CELLS, CELLS = (4, 4, 8), (16, 16, 32)
@@ -45,27 +45,11 @@ QUICK_STEPS, STEPS = 20, 100
 def _sharded_forward(scene, n: int, n_steps: int):
     """(compiled rollout, its args, compiled single step's HLO text) on ``n``
     devices, laid out as ``dshaft.run(devices=n)`` lays it out."""
-    from dshaft.mechanics import sharding
-    from dshaft.mechanics.config import engine_params
-    from dshaft.mechanics.driver import prepare
-    from dshaft.mechanics.simulator import make_simulator
-    from dshaft.rollout import CompiledRollout
-    from dshaft._util import cast
-
-    config = scene.config
-    engine = engine_params(config, scene.params)
-    sim = make_simulator(config, engine)
-    if n > 1:
-        engine = sharding.replicate(engine, n)
-    params, state = prepare(scene, jnp.float64, sim, engine)
-    if n > 1:
-        sim, state = sharding.distribute(config, sim, state, n)
-    dt = cast(DT, jnp.float64)
-    args = (params, state, dt)
-    compiled = CompiledRollout(sim, observe_time, 1, n_steps).lower(*args).compile()
-    inner = jax.jit(sim.pack)(params, state)
-    step_hlo = jax.jit(sim.step).lower(params, inner, dt).compile().as_text()
-    return compiled, args, step_hlo
+    fwd = forward(scene, jnp.float64, n_steps, dt=DT, devices=n)
+    params, state, dt = fwd.args
+    inner = jax.jit(fwd.sim.pack)(params, state)
+    step_hlo = jax.jit(fwd.sim.step).lower(params, inner, dt).compile().as_text()
+    return fwd.compiled, fwd.args, step_hlo
 
 
 def scaling(quick: bool) -> list[dict]:

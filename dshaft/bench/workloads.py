@@ -18,6 +18,8 @@ import numpy as np
 
 from dshaft import scenes
 from dshaft.bench.timing import best_of
+from dshaft.mechanics import sharding
+from dshaft.mechanics.config import engine_params
 from dshaft.mechanics.driver import prepare
 from dshaft.mechanics.simulator import Backend, Simulator, make_simulator
 from dshaft.rollout import CompiledRollout
@@ -65,13 +67,19 @@ class Forward(NamedTuple):
 
 
 def forward(scene: Scene, dtype, n_steps: int, kernel: str = "auto",
-            dt: float = DT) -> Forward:
+            dt: float = DT, devices: int = 1) -> Forward:
     """``n_steps`` steps of ``scene`` in ``dtype`` (a jnp float type), one
     observation at the end: ``dshaft.rollout`` as ``dshaft.run`` compiles it (it
     returns the loop's carry too, see ``rollout(keep_inner=)``), on the kernel
-    ``make_simulator(config, params, kernel)`` picks."""
+    ``make_simulator(config, params, kernel)`` picks; over ``devices`` devices laid
+    out as ``dshaft.run(devices=)`` lays them out (``dshaft.mechanics.sharding``)."""
     sim = make_simulator(scene.config, scene.params, kernel)
-    params, state = prepare(scene, dtype, sim)
+    engine = None
+    if devices > 1:
+        engine = sharding.replicate(engine_params(scene.config, scene.params), devices)
+    params, state = prepare(scene, dtype, sim, engine)
+    if devices > 1:
+        sim, state = sharding.distribute(scene.config, sim, state, devices)
     args = (params, state, jnp.asarray(dt, dtype))
     run = CompiledRollout(sim, observe_time, 1, n_steps)
     return Forward(run.lower(*args).compile(), args, sim.backend, sim)
