@@ -10,6 +10,8 @@ A result file holds:
   hydration dimensionless), with ``/probes/points`` (n_probes, 3) m;
 - ``/final/position`` (N, 3) m and ``/final/velocity`` (N, 3) m/s (mechanics);
   ``/final/temperature`` (N,) degC (thermal);
+- ``/fields/<group>/<name>``: a run's own arrays (a curing run's ``cracks`` list
+  and ``cracking_index`` history), each with its unit as attribute;
 - root attributes: ``builder``, ``builder_args`` (JSON), ``dt`` (s), ``critical_dt``,
   ``interrupted``, ``dshaft_version``, and ``summary`` (JSON); group ``/params``
   holds each scalar or array parameter, with the SI unit as attribute.
@@ -93,6 +95,11 @@ def save_result(result, path) -> None:
             if value is not None:
                 fin.create_dataset(name, data=_np(value)).attrs["unit"] = UNITS.get(name, "")
         _write_params(f.create_group("params"), result.scene.params, config.param_unit)
+        fields = f.create_group("fields")
+        for group, arrays in getattr(result, "fields", {}).items():
+            g = fields.create_group(group)
+            for name, (value, unit_name) in arrays.items():
+                g.create_dataset(name, data=_np(value)).attrs["unit"] = unit_name
         f.attrs["builder"] = config.builder
         f.attrs["builder_args"] = json.dumps(dict(config.builder_args))
         f.attrs["dt"] = float(result.dt)
@@ -129,6 +136,8 @@ def load(path) -> LoadedResult:
             groups[g] = {k: np.asarray(v) for k, v in f[g].items()} if g in f else {}
         nodes = {k: list(f["receivers"][k].attrs["nodes"]) for k in groups["receivers"]}
         final = LoadedResult(**groups["final"])
+        fields = ({g: {k: np.asarray(v) for k, v in f["fields"][g].items()}
+                   for g in f["fields"]} if "fields" in f else {})
         return LoadedResult(
             times=np.asarray(f["times"]),
             receivers=groups["receivers"],
@@ -143,5 +152,6 @@ def load(path) -> LoadedResult:
             critical_dt=float(f.attrs["critical_dt"]),
             interrupted=bool(f.attrs["interrupted"]),
             summary=json.loads(f.attrs["summary"]),
+            fields=fields,
             version=str(f.attrs["dshaft_version"]),
         )

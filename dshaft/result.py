@@ -50,7 +50,10 @@ class Result:
     ``ThermalFinal``. dt: time step, s. critical_dt: s. summary: scalars describing
     the run (``backend`` names the force kernel and time loop of a mechanics run,
     ``backend_reason`` why a scene is not on the fast path). interrupted: stopped
-    early by Ctrl-C.
+    early by Ctrl-C
+    (or kept after a failure). fields: a run's own arrays, {group: {name: (array,
+    unit)}} (a curing run's crack list and cracking index), saved under
+    ``/fields``.
     """
 
     times: Any
@@ -64,6 +67,7 @@ class Result:
     probes: dict = dataclasses.field(default_factory=dict)
     summary: dict = dataclasses.field(default_factory=dict)
     interrupted: bool = False
+    fields: dict = dataclasses.field(default_factory=dict)
 
     def save(self, path) -> None:
         """Write the result to HDF5 (layout in ``dshaft.io``)."""

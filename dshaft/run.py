@@ -1,11 +1,14 @@
 """``dshaft.run``: any scene forward in time, dispatched on its config's type.
 
 Mechanics scenes (``MechConfig``) go to ``dshaft.mechanics.driver.run_mechanics``,
-thermal scenes (``ThermalConfig``) to ``dshaft.thermal.run.run_thermal``.
+thermal scenes (``ThermalConfig``) to ``dshaft.thermal.run.run_thermal``, curing-
+stress scenes (``CuringConfig``) to ``dshaft.coupling.run.run_curing``.
 """
 
 from __future__ import annotations
 
+from dshaft.coupling.curing import CuringConfig
+from dshaft.coupling.run import run_curing
 from dshaft.errors import InputError
 from dshaft.mechanics import sharding
 from dshaft.mechanics.config import MechConfig
@@ -15,7 +18,8 @@ from dshaft.scene import Scene
 from dshaft.thermal.config import ThermalConfig
 from dshaft.thermal.run import run_thermal
 
-DRIVERS = {MechConfig: run_mechanics, ThermalConfig: run_thermal}
+DRIVERS = {MechConfig: run_mechanics, ThermalConfig: run_thermal,
+           CuringConfig: run_curing}
 
 
 def run(scene: Scene, duration=None, n_steps=None, dt=None, **kwargs) -> Result:

@@ -209,6 +209,29 @@ class Pile1DModel(StaticArrays, PileModel):
         rho_a = self.area * (rho_a + c["density"] * share)
         return ea, rho_a
 
+    # --- what a static load test needs (``dshaft.scenes.load_test``) ----------------
+
+    def head_nodes(self) -> np.ndarray:
+        return np.array([0])
+
+    def support(self) -> np.ndarray:
+        """(N,) bool: the nodes a static test holds: the toe node of a rod with
+        nothing under it or around it (no soil and no rock toe), none otherwise
+        (its soil and toe springs carry it)."""
+        held = np.zeros(self.n_segments + 1, bool)
+        held[-1] = not self.foundation
+        return held
+
+    def concrete_area(self, params) -> float:
+        """The smallest concrete section along the rod, m^2: ``A0`` times the
+        lowest concrete share of the section over the nodes (defects included)."""
+        depth = jnp.asarray(self.node_depths())
+        share = jnp.ones_like(depth)
+        for kind, d in zip(self.kinds, params["defects"]):
+            if kind != "crack":
+                share = share + (d["area_ratio"] - 1.0) * self.band(d, depth)
+        return float(self.area * jnp.min(share))
+
     def crack_factor(self, params, depth):
         """(B,) the share of their stiffness the bonds at ``depth`` keep."""
         factor = jnp.ones_like(jnp.asarray(depth, float))

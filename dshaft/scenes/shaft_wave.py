@@ -156,6 +156,35 @@ class ShaftModel(StaticArrays, PileModel):
     def layer_width(self) -> float:
         return self.spacing / math.sqrt(2.0)
 
+    # --- what a static load test needs (``dshaft.scenes.load_test``) ----------------
+
+    def head_nodes(self) -> np.ndarray:
+        """The concrete nodes of the head layer (depth 0)."""
+        return _head_nodes(self)
+
+    def support(self) -> np.ndarray:
+        """(N,) bool: the nodes a static test holds. In soil, the soil box's outer
+        and bottom faces (a rigid far field); without soil, the toe layer (the
+        shaft standing on a rigid, rough base: end bearing on rock)."""
+        if self.has_soil:
+            return np.asarray(self.faces).max(axis=1) > 0.5
+        return np.abs(self.depth - self.lattice_length) < 0.5 * self.layer_width
+
+    def concrete_area(self, params) -> float:
+        """The smallest concrete section along the shaft, m^2: the nominal
+        ``pi D^2 / 4`` times the lowest ratio, over the shaft's layers, of a
+        layer's concrete (the smooth fractions, defects included; each node
+        counted by its ``mass_fraction``) to the sound layer's."""
+        phi_c = np.asarray(self.fractions(params)[0][0])
+        layer = np.rint(self.depth / self.layer_width).astype(np.int64)
+        inside = (self.depth <= self.lattice_length + 1e-9 * self.spacing) & (
+            layer >= 0)
+        weight = np.where(inside, self.mass_fraction, 0.0)
+        count = int(layer[inside].max()) + 1
+        concrete = np.bincount(layer[inside], (weight * phi_c)[inside], count)
+        sound = np.bincount(layer[inside], (weight * self.shaft)[inside], count)
+        return float(0.25 * math.pi * self.diameter**2 * np.min(concrete / sound))
+
     # --- params -> engine ---------------------------------------------------------
 
     def fractions(self, params) -> list:

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 
 import jax.numpy as jnp
+import numpy as np
 
 from dshaft import checks
 from dshaft.errors import InputError
@@ -134,31 +134,35 @@ class Mix:
 BOGUE = ("c3s", "c2s", "c3a", "c4af", "so3", "free_cao", "mgo")
 
 
-def cement_heat(mix: Mix) -> float:
+def cement_heat(mix) -> float:
     """H_cem, J/kg: 500 C3S + 260 C2S + 866 C3A + 420 C4AF + 624 SO3 + 1186 FreeCaO
-    + 850 MgO (J/g; Schindler & Folliard 2005, eq. 2)."""
+    + 850 MgO (J/g; Schindler & Folliard 2005, eq. 2). ``mix``: a ``Mix`` or any
+    object with its fields (``MixFields``)."""
     j_per_g = (500 * mix.c3s + 260 * mix.c2s + 866 * mix.c3a + 420 * mix.c4af
                + 624 * mix.so3 + 1186 * mix.free_cao + 850 * mix.mgo)
     return 1000.0 * j_per_g
 
 
-def regressions(mix: Mix) -> dict:
+def regressions(mix, xp=np) -> dict:
     """H_u, alpha_u, tau (s), beta, E from the mix (Schindler & Folliard 2005 eqs. 2-7;
-    E from Schindler 2004: ``22100 f_E C3A^0.30 C4AF^0.25 Blaine^0.35``)."""
+    E from Schindler 2004: ``22100 f_E C3A^0.30 C4AF^0.25 Blaine^0.35``). ``xp``:
+    numpy (floats, float64 whatever JAX's precision) or jax.numpy (traced mix
+    fields, for gradients with respect to the mix: ``dshaft.design``)."""
     p_cem = 1.0 - mix.fly_ash - mix.slag
     h_u = (cement_heat(mix) * p_cem + 461e3 * mix.slag
            + 1800e3 * mix.fly_ash_cao * mix.fly_ash)
-    alpha_u = min(1.0, 1.031 * mix.w_cm / (0.194 + mix.w_cm) + 0.5 * mix.fly_ash
-                  + 0.3 * mix.slag)
+    alpha_u = xp.minimum(1.0, 1.031 * mix.w_cm / (0.194 + mix.w_cm)
+                         + 0.5 * mix.fly_ash + 0.3 * mix.slag)
     tau_h = (66.78 * mix.c3a ** -0.154 * mix.c3s ** -0.401 * mix.blaine ** -0.804
-             * mix.so3 ** -0.758 * math.exp(2.187 * mix.slag
-                                            + 9.5 * mix.fly_ash * mix.fly_ash_cao))
+             * mix.so3 ** -0.758 * xp.exp(2.187 * mix.slag
+                                          + 9.5 * mix.fly_ash * mix.fly_ash_cao))
     beta = (181.4 * mix.c3a ** 0.146 * mix.c3s ** 0.227 * mix.blaine ** -0.535
-            * mix.so3 ** 0.558 * math.exp(-0.647 * mix.slag))
+            * mix.so3 ** 0.558 * xp.exp(-0.647 * mix.slag))
     f_e = 1.0 - 1.05 * mix.fly_ash * (1.0 - mix.fly_ash_cao / 0.40) + 0.40 * mix.slag
     energy = 22100.0 * f_e * mix.c3a ** 0.30 * mix.c4af ** 0.25 * mix.blaine ** 0.35
-    return {"H_u": h_u, "alpha_u": alpha_u, "tau": tau_h * 3600.0, "beta": beta,
-            "E": energy}
+    out = {"H_u": h_u, "alpha_u": alpha_u, "tau": tau_h * 3600.0, "beta": beta,
+           "E": energy}
+    return {k: float(v) for k, v in out.items()} if xp is np else out
 
 
 def age_rate(temperature_c, activation_energy, reference_c):

@@ -128,6 +128,47 @@ def fcc_restrained_thermal_stress(kn: float, spacing: float, expansion: float,
     return youngs * factor * expansion * temperature_change
 
 
+def bar_head_stiffness(axial_rigidity: float, length: float) -> float:
+    """Head stiffness (N/m) of an elastic bar of axial rigidity ``E A`` (N) and
+    ``length`` (m) on a rigid base, without shaft resistance: ``E A / L``."""
+    return axial_rigidity / length
+
+
+def winkler_head_stiffness(axial_rigidity: float, length: float, shaft_spring: float,
+                           toe_spring: float) -> float:
+    """Head stiffness (N/m) of an elastic bar (``E A``, N; ``length``, m) on
+    distributed springs ``k_s`` (N/m per m of shaft) with a toe spring ``K_b``
+    (N/m): ``E A w'' = k_s w``, ``E A w'(toe) = K_b w(toe)``, so with
+    ``lambda = sqrt(k_s / E A)`` and ``t = tanh(lambda L)``,
+    ``K = E A lambda (K_b + E A lambda t) / (E A lambda + K_b t)``, exact for a
+    uniform rod (the form of Randolph & Wroth 1978, J. Geotech. Eng. Div.
+    104(GT12), for a compressible pile with their shaft and base springs;
+    ``K_b -> inf`` gives ``E A lambda coth(lambda L)``, ``k_s -> 0`` the bar and
+    toe in series)."""
+    ea_lambda = math.sqrt(shaft_spring * axial_rigidity)
+    t = math.tanh(math.sqrt(shaft_spring / axial_rigidity) * length)
+    return ea_lambda * (toe_spring + ea_lambda * t) / (ea_lambda + toe_spring * t)
+
+
+def cylinder_thermal_stress(r, radius: float, modulus: float, rise: float):
+    """(hoop, radial) stress (Pa, tension positive) at ``r`` (m) in a long solid
+    cylinder of ``radius`` (m) in plane strain, free at its surface, with the
+    parabolic temperature ``T = T0 + dT (1 - r^2 / R^2)`` (``rise`` = dT, K; the
+    stress-free temperature T0).
+
+    From the displacement solution of ``(lambda + 2 mu) d/dr[(1/r) d(r u)/dr]
+    = beta dT/dr`` with ``sigma_r(R) = 0`` (Timoshenko & Goodier, Theory of
+    Elasticity, 3rd ed., sec. 150): ``sigma_theta = M [I(R)/R^2 + I(r)/r^2 - T]``,
+    ``sigma_r = M [I(R)/R^2 - I(r)/r^2]``, ``I(r) = int_0^r T r' dr'``,
+    ``M = 2 mu beta / (lambda + 2 mu)`` (``modulus``, Pa/K; ``alpha E/(1 - nu)``
+    for an isotropic solid). For the parabola ``I(r)/r^2 = dT (1/2 - r^2/(4 R^2))``:
+    ``sigma_theta = M dT (3 r^2/R^2 - 1)/4``, ``sigma_r = M dT (r^2/R^2 - 1)/4``, so
+    ``sigma_theta(R) = M dT/2`` (tension) and ``sigma_theta(0) = sigma_r(0) =
+    -M dT/4``."""
+    s = (np.asarray(r, float) / radius) ** 2
+    return modulus * rise * (3.0 * s - 1.0) / 4.0, modulus * rise * (s - 1.0) / 4.0
+
+
 def p_wave_speed_100(spacing: float, kn: float, mass: float, ks: float = 0.0) -> float:
     """Long-wave P speed (m/s) along [100] of the FCC lattice:
     ``c_p = d sqrt((kn + ks) / m)`` (PHYSICS.md section 2)."""

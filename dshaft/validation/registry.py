@@ -1,7 +1,7 @@
 """Where ``dshaft validate`` finds its cases: a list of ``Producer`` records.
 
 The core's producers (``mechanics``, ``contacts``, ``thermal``, ``pile``,
-``shaft``) are listed here; packages installed beside dshaft (calibration, later inverse) declare theirs as
+``shaft``, ``curing``, ``structures``) are listed here; packages installed beside dshaft (calibration, later inverse) declare theirs as
 an entry point in the group ``dshaft.validation`` naming a list of producers, e.g. in
 their ``pyproject.toml``::
 
@@ -15,13 +15,15 @@ so that the core never imports them by name. ``Producer`` itself lives in the le
 from __future__ import annotations
 
 from dshaft import plugins
-from dshaft.validation import contacts, mechanics, pile, shaft, thermal
+from dshaft.validation import (contacts, curing, mechanics, pile, shaft, structures,
+                               thermal)
 from dshaft.validation.case import Producer
 
 GROUP = "dshaft.validation"
 CORE: tuple[Producer, ...] = tuple(mechanics.PRODUCERS + contacts.PRODUCERS
                                    + thermal.PRODUCERS + pile.PRODUCERS
-                                   + shaft.PRODUCERS)
+                                   + shaft.PRODUCERS + curing.PRODUCERS
+                                   + structures.PRODUCERS)
 
 
 def installed() -> list[Producer]:
