@@ -25,6 +25,7 @@ from dshaft import plugins
 from dshaft.bench import (
     accuracy,
     comparison,
+    curing,
     gradient,
     granular,
     pile,
@@ -99,4 +100,6 @@ def core_sections(sizes: Sequence[int] | None = None) -> list[Section]:
                 "1000-step run", setup.section),
         Section("sharding", "One lattice across 1, 2, 4 host devices: weak and "
                 "strong scaling, communication", sharding.section),
+        Section("curing", "Curing stress: coupled 7-day runs, gradient cost, mix "
+                "table against the 20 C rule", curing.section),
     ]

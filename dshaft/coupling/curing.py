@@ -268,11 +268,10 @@ def mechanics_step(config: CuringConfig, p: dict, carry: Carry, temperature, alp
     # Stress-free before set: an unset bond's (tiny) fresh-concrete tension is
     # dropped, and it cannot break.
     tension = jnp.where(set_now, carry.tension, 0.0)
-    strength_nodes = laws.tensile_strength(alpha, p)
     debond = interface_strength(config, p, a_new)
 
     def breaks(t, broken):
-        index, direction = cracking_index(config, t, broken, strength_nodes)
+        index, direction = cracking_index(config, p, t, broken, a_new, ~set_now)
         return crossing_bonds(config, t, broken, index, direction) | (
             set_now & (t >= debond) & ~broken)
 
@@ -280,11 +279,11 @@ def mechanics_step(config: CuringConfig, p: dict, carry: Carry, temperature, alp
                             k_mid, deps, breaks, config.rounds, tol, max_iterations,
                             carry.step)
     t = jnp.where(set_now, inc.tension, 0.0)
-    index, _ = cracking_index(config, t, inc.broken, strength_nodes)
+    index, _ = cracking_index(config, p, t, inc.broken, a_new, ~set_now)
     newly = inc.broken & ~carry.broken
     obs = {"index": index, "newly_broken": newly, "iterations": inc.iterations,
            "residual": inc.residual,
-           "stress": {g: region_stress(config, t, inc.broken, nodes)
+           "stress": {g: region_stress(config, t, inc.broken | ~set_now, nodes)
                       for g, nodes in zip(GROUPS, config.groups)},
            "group_index": {g: jnp.max(index[nodes]) if len(nodes) else jnp.zeros(())
                            for g, nodes in zip(GROUPS, config.groups)}}
@@ -320,7 +319,7 @@ def lattice_moduli(poisson: float) -> np.ndarray:
     return m
 
 
-def node_stress(config: CuringConfig, tension, broken):
+def node_stress(config: CuringConfig, tension, broken, unset=None, field=None):
     """(N, 3, 3) stress at each concrete node, Pa, tension positive (0 at soil
     nodes): the homogeneous stress whose bond tensions best fit the intact concrete
     bonds of the node's patch (its own bonds and its neighbours'): least squares
@@ -330,11 +329,16 @@ def node_stress(config: CuringConfig, tension, broken):
     alone leave an edge's or the axis's strain undetermined, and their Love-Weber
     average falls short by the bonds a surface node lacks); a field varying over a
     spacing is smoothed over that patch. Broken bonds are left out (a crack's faces
-    carry no normal stress)."""
+    carry no normal stress), and so are ``unset`` ones (B,) bool: a bond that has
+    not set carries no stress whatever its strain, so its zero says nothing of the
+    strain of its set neighbours. With ``field`` (B,), also returns its mean over
+    each node's patch with the same weights (the patch's degree of hydration, for
+    a strength that belongs to the same bonds as the stress)."""
     frame = config.frame
     dtype = tension.dtype
     i, j = frame.bond_i, frame.bond_j
-    w = jnp.where(jnp.asarray(config.kind == CONCRETE) & ~broken,
+    out = broken if unset is None else broken | unset
+    w = jnp.where(jnp.asarray(config.kind == CONCRETE) & ~out,
                   jnp.asarray(config.weight, dtype), 0.0)
     m = jnp.asarray(_voigt_dyads(frame.unit), dtype)
     s = tension / (jnp.asarray(config.unit_stiffness, dtype) * frame.length)
@@ -353,16 +357,26 @@ def node_stress(config: CuringConfig, tension, broken):
     engineering = jnp.asarray([1.0, 1.0, 1.0, 2.0, 2.0, 2.0], dtype)[:, None]
     v = (moduli @ (strain * engineering))[..., 0]
     v = jnp.where(jnp.asarray(config.concrete)[:, None], v, 0.0)
-    return jnp.stack([jnp.stack([v[:, 0], v[:, 5], v[:, 4]], -1),
-                      jnp.stack([v[:, 5], v[:, 1], v[:, 3]], -1),
-                      jnp.stack([v[:, 4], v[:, 3], v[:, 2]], -1)], -2)
+    sigma = jnp.stack([jnp.stack([v[:, 0], v[:, 5], v[:, 4]], -1),
+                       jnp.stack([v[:, 5], v[:, 1], v[:, 3]], -1),
+                       jnp.stack([v[:, 4], v[:, 3], v[:, 2]], -1)], -2)
+    if field is None:
+        return sigma
+    total = patch(w)
+    mean = patch(w * field) / jnp.where(total > 0, total, 1.0)
+    return sigma, mean
 
 
-def cracking_index(config: CuringConfig, tension, broken, strength):
+def cracking_index(config: CuringConfig, p: dict, tension, broken, alpha_b,
+                   unset=None):
     """(index (N,), principal direction (N, 3)): the largest principal stress of each
-    concrete node over its tensile strength ``strength`` (N,) Pa (0 where the
-    strength is 0, before set, and at soil nodes)."""
-    sigma = node_stress(config, tension, broken)
+    concrete node's patch (``node_stress``) over the tensile strength at the
+    patch's mean degree of hydration ``alpha_b`` (B,) (0 where that strength is 0,
+    before set, and at soil nodes): stress and strength of the same bonds, so that
+    a node that has just set does not borrow its set neighbours' stress against
+    its own near-zero strength."""
+    sigma, alpha = node_stress(config, tension, broken, unset, alpha_b)
+    strength = laws.tensile_strength(alpha, p)
     # Eigenvalues split by a few Pa: equal ones (a node at rest, a uniaxial state)
     # would make eigh's derivative 0 x inf.
     split = jnp.asarray(SPLIT_PA, sigma.dtype)

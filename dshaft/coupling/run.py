@@ -76,7 +76,8 @@ def _mechanics_program(config):
 
 def run_curing(scene, duration=None, n_steps=None, dt=None, sample_every=3600.0,
                output=None, progress: bool = False, dtype=None, tol: float | None = None,
-               max_iterations: int = CG_MAX_ITERATIONS, **kwargs):
+               max_iterations: int = CG_MAX_ITERATIONS, snapshots=None,
+               snapshot_path=None, **kwargs):
     """Integrate a curing-stress scene for ``duration`` s (or ``n_steps`` output
     intervals), one mechanics increment per ``sample_every`` s; ``dt``: the heat
     network's step (None: 0.95 x its stability limit, fitted to the interval);
@@ -89,6 +90,9 @@ def run_curing(scene, duration=None, n_steps=None, dt=None, sample_every=3600.0,
             "duration", "n_steps", "dt", "sample_every", "output", "progress", "dtype",
             "tol", "max_iterations"])
     checks.positive("sample_every", sample_every, "s")
+    if snapshots is not None or snapshot_path is not None:
+        raise InputError("snapshots are not written for curing scenes yet: the crack "
+                         "list and the index history are in the output file")
     if (duration is None) == (n_steps is None):
         raise InputError("give exactly one of duration (seconds) or n_steps (intervals)")
     n = (int(n_steps) if n_steps is not None

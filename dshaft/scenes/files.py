@@ -23,7 +23,7 @@ from dshaft.thermal.hydration import from_table
 
 
 RUN_KEYS = ("duration", "n_steps", "dt", "receivers", "sample_every", "energy", "probes",
-            "safety", "snapshots", "snapshot_path")
+            "safety", "snapshots", "snapshot_path", "tol", "max_iterations")
 
 
 def read_scene_file(path):
@@ -62,7 +62,7 @@ def scene_from_dict(doc: dict, where: str = "scene file"):
 
 def _build_nested(builder: str, spec: dict) -> dict:
     """Tables inside [scene] (e.g. [scene.mix], [scene.soil]) become their objects."""
-    if builder == "drilled_shaft":
+    if builder in ("drilled_shaft", "curing_shaft"):
         for key, cls in (("mix", "Mix"), ("soil", "Soil")):
             if isinstance(spec.get(key), dict):
                 spec[key] = from_table(cls, spec[key], where=f"[scene.{key}]")
