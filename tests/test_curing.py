@@ -252,3 +252,74 @@ def test_frame_mask_holds_mirror_planes_and_supports():
         np.isclose(pos[c.frame.bond_i, 1], 0) & np.isclose(pos[c.frame.bond_j, 1], 0))]
         == 1.0)
     assert dataclasses.is_dataclass(c)
+
+
+def test_safeguarded_newton_finds_the_root_inside_the_bracket():
+    from dshaft.design import _safeguarded_newton
+
+    calls = []
+
+    def evaluate(x):  # g = x^3 - 2 on [0, 3]
+        calls.append(x)
+        return x**3 - 2.0, 3 * x**2
+
+    x, ok = _safeguarded_newton(evaluate, 0.0, 3.0, 1e-9)
+    assert ok and x == pytest.approx(2 ** (1 / 3), rel=1e-6) and len(calls) <= 12
+    x, ok = _safeguarded_newton(lambda x: (x + 1.0, 1.0), 0.0, 3.0, 1e-9)
+    assert not ok and x == 0.0  # no root: the bound nearest to g <= 0
+
+
+def test_placement_rejects_bad_bounds_and_margin():
+    from dshaft.design import placement
+
+    scene = _small_shaft()
+    with pytest.raises(InputError, match="bounds"):
+        placement(scene, bounds=(30.0, 10.0))
+    with pytest.raises(InputError, match="margin"):
+        placement(scene, margin=0.5)
+    with pytest.raises(InputError, match="bounds"):
+        placement(scene, variable="expansion")
+
+
+@pytest.mark.slow
+def test_placement_meets_its_target_index():
+    from dshaft.design import placement
+
+    scene = _small_shaft(air_temperature=10.0)
+    answer = placement(scene, duration=24 * 3600.0, sample_every=4 * 3600.0,
+                       bounds=(10.0, 40.0), limit=0.5, margin=1.0, tol=0.01)
+    assert answer.converged
+    last = answer.evaluations[-1]
+    assert abs(last[1] - 0.5) <= 0.01 and last[0] == pytest.approx(answer.value)
+
+
+def test_curing_cracks_become_broken_bonds_of_a_wave_scene():
+    import types
+    import warnings
+
+    from dshaft.coupling.transfer import with_cracks
+
+    curing = _small_shaft()
+    c = curing.config
+    # three concrete bonds of the quarter model, as a run's crack list gives them
+    bonds = np.flatnonzero(c.kind == cc.CONCRETE)[[5, 50, 120]]
+    mid = 0.5 * (c.position[c.frame.bond_i[bonds]] + c.position[c.frame.bond_j[bonds]])
+    result = types.SimpleNamespace(scene=curing, fields={"cracks": {
+        "position": (mid, "m"), "kind": (np.full(3, cc.CONCRETE), "")}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        wave = dshaft.scenes.shaft_wave(length=1.5, diameter=0.9, spacing=0.15,
+                                        soil=[])
+    cracked, info = with_cracks(wave, result)
+    broken = ~np.asarray(cracked.state.bond_intact)
+    assert info["matched"] == broken.sum() > 0
+    # mirrored into the four quadrants: every broken bond's midpoint is a crack's
+    # image, moved by the parity shift
+    wmid = 0.5 * (wave.config.reference[wave.config.bond_i]
+                  + wave.config.reference[wave.config.bond_j])[broken]
+    images = np.concatenate([mid * s for s in ([1, 1, 1], [-1, 1, 1], [1, -1, 1],
+                                               [-1, -1, 1])]) + [0, 0, info["shift_m"]]
+    dist = np.min(np.linalg.norm(wmid[:, None] - images[None], axis=2), axis=1)
+    assert np.all(dist < 1e-9)
+    with pytest.raises(InputError, match="spacing"):
+        with_cracks(wave, result, spacing=0.1)

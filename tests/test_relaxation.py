@@ -64,3 +64,16 @@ def test_bad_relax_input():
         dshaft.relax(scene, tol=0.0)
     with pytest.raises(InputError, match="viscous"):
         dshaft.relax(scene, method="adaptive", restitution=0.2)
+
+
+def test_relax_reads_a_scene_models_engine_params():
+    # a shaft in soil keeps its numbers in its model (Material, SoilLayer): the
+    # time step and the simulator must see the engine's arrays (mass, kn, ...)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        shaft = dshaft.scenes.shaft_wave(length=0.6, diameter=0.6, spacing=0.1,
+                                         soil=[])
+    relaxed = dshaft.relax(shaft, tol=1e-6, max_iterations=100)
+    assert relaxed.converged

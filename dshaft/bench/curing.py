@@ -11,7 +11,7 @@ peak cracking index with respect to the placement temperature and the binder
 content (``dshaft.design.design_function``) on a 1.5 m x 0.9 m shaft at 15 cm over
 24 h, against its forward run: seconds (compiled, best of 2) and the peak memory
 XLA reserves for each program (``memory_analysis``: temporaries + outputs).
-``mixes``: a 1.2 m x 6 m shaft at 10 cm for 5 days over four mixes and two
+``mixes``: a 1.2 m x 6 m shaft at 15 cm for 5 days over four mixes and two
 placement temperatures: peak temperature, the largest centre-to-surface
 difference, the 20 C rule's verdict, the peak cracking index and whether the
 shaft cracks; ``disagree`` marks the rows where the rule and the mechanics differ.
@@ -94,7 +94,7 @@ def mix_rows(quick: bool) -> list[dict]:
     mixes = list(MIXES.items())[:2] if quick else list(MIXES.items())
     for name, mix in mixes:
         for placement in ((25.0,) if quick else (20.0, 30.0)):
-            scene = _shaft(0.15 if quick else 0.1, length=3.0 if quick else 6.0,
+            scene = _shaft(0.15, length=3.0 if quick else 6.0,
                            mix=mix, placement=placement)
             r = dshaft.run(scene, duration=(1 if quick else 5) * DAY,
                            sample_every=7200.0)

@@ -193,6 +193,40 @@ def _plane_weight(a, b, grid, full: bool) -> np.ndarray:
     return w
 
 
+# The per-particle and per-bond arrays a compiled interval reads as arguments, not
+# as constants (a 5 cm shaft's would be gigabytes of constants in the program).
+DEVICE_FIELDS = ("concrete", "kind", "factor_i", "factor_j", "weight", "unit_stiffness")
+FRAME_FIELDS = ("bond_i", "bond_j", "unit", "mask")
+
+
+def device_arrays(config: CuringConfig, dtype) -> dict:
+    """The arrays of ``DEVICE_FIELDS`` and the frame's, on the device (``dtype``
+    for the floats)."""
+    def put(a):
+        a = np.asarray(a)
+        return jnp.asarray(a, dtype if a.dtype.kind == "f" else a.dtype)
+
+    out = {k: put(getattr(config, k)) for k in DEVICE_FIELDS}
+    out["frame"] = {k: put(getattr(config.frame, k)) for k in FRAME_FIELDS}
+    return out
+
+
+class View:
+    """A config whose array fields are read from ``arrays`` (traced arguments) and
+    everything else from the static config."""
+
+    def __init__(self, static, arrays: dict):
+        self._static, self._arrays = static, arrays
+
+    def __getattr__(self, name):
+        arrays = self.__dict__["_arrays"]
+        if name in arrays:
+            value = arrays[name]
+            return View(getattr(self._static, name), value) if isinstance(
+                value, dict) else value
+        return getattr(self.__dict__["_static"], name)
+
+
 class Carry(NamedTuple):
     """The mechanics' state between intervals."""
 
@@ -296,10 +330,10 @@ def mechanics_step(config: CuringConfig, p: dict, carry: Carry, temperature, alp
 _PAIRS = ((0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1))  # Voigt order
 
 
-def _voigt_dyads(unit: np.ndarray) -> np.ndarray:
+def _voigt_dyads(unit) -> jax.Array:
     """(B, 6): ``m`` with ``m . [e_xx, e_yy, e_zz, e_yz, e_xz, e_xy] = n . e . n``."""
-    return np.stack([unit[:, a] * unit[:, b] * (1.0 if a == b else 2.0)
-                     for a, b in _PAIRS], 1)
+    return jnp.stack([unit[:, a] * unit[:, b] * (1.0 if a == b else 2.0)
+                      for a, b in _PAIRS], 1)
 
 
 def lattice_moduli(poisson: float) -> np.ndarray:

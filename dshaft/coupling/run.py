@@ -54,6 +54,7 @@ class Coupled:
         self.sim = make_simulator(tc, thermal_params)
         self.geom = device_geometry(tc, dtype)
         self.mech = _mechanics_program(config)
+        self.arrays = cc.device_arrays(config, dtype)
 
     def node_fields(self, state):
         flat = self.config.nodes
@@ -62,16 +63,18 @@ class Coupled:
     def interval(self, thermal_params, law, state, carry, dt_arr, tol, max_iterations):
         obs_t, state = self.chunk(thermal_params, self.geom, state, state.time, dt_arr)
         temp, alpha = self.node_fields(state)
-        carry, obs_m = self.mech(law, carry, temp, alpha, tol, max_iterations)
+        carry, obs_m = self.mech(law, carry, temp, alpha, tol, self.arrays,
+                                 max_iterations)
         return state, carry, obs_t, obs_m
 
 
 @functools.lru_cache(maxsize=16)
 def _mechanics_program(config):
-    def step(law, carry, temp, alpha, tol, max_iterations):
-        return cc.mechanics_step(config, law, carry, temp, alpha, tol, max_iterations)
+    def step(law, carry, temp, alpha, tol, arrays, max_iterations):
+        view = cc.View(config, arrays)
+        return cc.mechanics_step(view, law, carry, temp, alpha, tol, max_iterations)
 
-    return jax.jit(step, static_argnums=(5,))
+    return jax.jit(step, static_argnums=(6,))
 
 
 def run_curing(scene, duration=None, n_steps=None, dt=None, sample_every=3600.0,
@@ -126,7 +129,8 @@ def run_curing(scene, duration=None, n_steps=None, dt=None, sample_every=3600.0,
                 t1 = time.perf_counter()
                 temp, alpha = coupled.node_fields(state)
                 carry, obs_m = coupled.mech(law, carry, temp, alpha,
-                                            jnp.asarray(tol, dtype), int(max_iterations))
+                                            jnp.asarray(tol, dtype), coupled.arrays,
+                                            int(max_iterations))
                 obs_m = jax.device_get(obs_m)
                 seconds["thermal"] += t1 - t0
                 seconds["mechanics"] += time.perf_counter() - t1

@@ -180,9 +180,12 @@ def relax(scene: Scene, method: str = "adaptive", tol: float = 1e-6,
         # Local damping can add up to gamma |R| to the force: shrink the step so
         # that the effective stiffness (1 + gamma) K stays inside the limit.
         safety = safety / np.sqrt(1.0 + gamma)
-    dt_used, _ = timestep.choose_time_step(scene.config, scene.params, dt, safety)
+    # A scene model's params (a shaft in soil) are not the engine's: the time step
+    # and the simulator read the arrays it derives.
+    engine = engine_params(scene.config, scene.params)
+    dt_used, _ = timestep.choose_time_step(scene.config, engine, dt, safety)
     dtype = working_dtype(dtype)
-    sim = make_simulator(scene.config, scene.params, kernel)
+    sim = make_simulator(scene.config, engine, kernel)
     params, state = prepare(scene, dtype, sim)
     n = scene.config.n_particles
     track = tuple(int(i) % n for i in np.atleast_1d(track)) if track is not None else ()
