@@ -323,3 +323,24 @@ def test_curing_cracks_become_broken_bonds_of_a_wave_scene():
     assert np.all(dist < 1e-9)
     with pytest.raises(InputError, match="spacing"):
         with_cracks(wave, result, spacing=0.1)
+
+
+def test_autogenous_shrinkage_of_a_restrained_bar_against_quadrature():
+    from scipy.integrate import quad
+
+    eps = 1e-4
+    law = dict(vc.LAW, autogenous_shrinkage=eps, expansion=0.0)
+    times, stress, _ = vc.bar_history(0.25, 30.0, law=law)
+
+    def rate(t):  # E(alpha) d(eps_as x)/dt, x = (alpha - alpha_0)/(1 - alpha_0)
+        a = float(vc.hydration(t))
+        dadt = a * vc.HISTORY["tau_h"] / t**2  # beta = 1
+        x = (a - law["set_degree"]) / (1 - law["set_degree"])
+        return law["modulus"] * np.sqrt(max(x, 0.0)) * eps * dadt / (
+            1 - law["set_degree"]) if x > 0 else 0.0
+
+    t_set = vc.HISTORY["tau_h"] / -np.log(law["set_degree"] / vc.HISTORY["alpha_u"])
+    eta = vc.elastic_factor()
+    ref = eta * quad(rate, t_set, 30.0, limit=200)[0]
+    assert stress[-1] > 0  # a restrained bar that shrinks is pulled
+    assert stress[-1] == pytest.approx(ref, rel=5e-3)

@@ -20,10 +20,15 @@ the implicit-function theorem (the transposed solve is the same CG), so gradient
 through a history of increments cost a CG solve per increment, not a tape of CG
 iterations.
 
-Why not dynamic relaxation: the shaft's slowest mode (its length over the
-spacing, 200-400 layers) makes DR need thousands of force evaluations per
-increment; CG needs a few hundred and is exact to its tolerance
-(``dshaft bench --sections curing`` times both on the same increment).
+Why not dynamic relaxation: DR's iterations grow with omega_max / omega_1, the
+ratio of the lattice's fastest mode to its slowest, which for a 10 m shaft at 5-10
+cm (100-200 layers along the axis, a soil 800 times softer than the concrete
+around it) is in the hundreds to thousands even with Underwood's adaptive damping
+(``dshaft.relax``: about that many iterations per decade of residual); CG's grow
+with the square root of the condition number of the Jacobi-scaled operator, and
+it stops at a relative residual, 1e-8 here, rather than on a damped residual. The
+CG counts per interval are in ``dshaft bench --sections curing``; DR was not timed
+on the same increment.
 
 Cracking (``increment``): after the solve, the bonds a criterion names break
 (``dshaft.coupling.curing``'s: the local principal stress against the strength),
