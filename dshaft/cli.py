@@ -1,12 +1,13 @@
-"""Command line: ``dshaft run | validate | bench``, plus the commands that installed
-packages add through the entry-point group ``dshaft.commands`` (calibration adds
-``dshaft calibrate``): each entry point is a record with ``name``, ``help`` and
-``main(argv) -> int``.
+"""Command line: ``dshaft run | validate | bench | batch``, plus the commands that
+installed packages add through the entry-point group ``dshaft.commands``
+(calibration adds ``dshaft calibrate``): each entry point is a record with
+``name``, ``help`` and ``main(argv) -> int``.
 
 Bad input prints one line (``dshaft: error: ...``) and exits with status 2, with no
-traceback; ``validate`` exits 1 when a case fails. x64 is switched on here, at the
-entry, so that float64 is available; the working dtype of each command is then an
-explicit argument (float64, or float32 with ``--float32``).
+traceback; ``validate`` exits 1 when a case fails, ``batch`` when a job failed. x64
+is switched on here, at the entry, so that float64 is available; the working dtype
+of each command is then an explicit argument (float64, or float32 with
+``--float32``).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dshaft import snapshots as snapshot_io
 from dshaft.bench import cli as bench_cli
 from dshaft.errors import InputError, SimulationError
 from dshaft.scenes.files import read_scene_file
+from dshaft.site import cli as site_cli
 from dshaft.validation import cli as validation_cli
 
 COMMAND_GROUP = "dshaft.commands"
@@ -72,6 +74,7 @@ def _parser(plugins: dict) -> argparse.ArgumentParser:
     b.add_argument("--plots", metavar="DIR")
     b.add_argument("--sections", metavar="LIST", help="comma-separated section numbers")
     b.add_argument("--sizes", metavar="LIST", help="particle counts for throughput")
+    site_cli.add_parser(sub)
     for name, cmd in plugins.items():
         sub.add_parser(name, help=cmd.help).add_argument("rest", nargs=argparse.REMAINDER)
     return p
@@ -96,10 +99,31 @@ def _run(args) -> int:
         print(f"interrupted: {len(result.times)} samples saved to {args.output}")
         return 130
     print(f"wrote {args.output}: {len(result.times)} samples, dt = {result.dt:.4g} s")
+    if "peak_cracking_index" in result.summary:
+        _curing_report(result, args.output)
     if args.snapshots is not None:
         print("snapshots: "
               f"{args.snapshot_path or snapshot_io.default_path(args.output)}")
     return 0
+
+
+def _curing_report(result, output) -> None:
+    """The cracking verdict beside the 20 C rule's, and the figures beside the file."""
+    from pathlib import Path
+
+    from dshaft.coupling import plots
+
+    s = result.summary
+    peak = s["peak_cracking_index"]
+    crack = (f"cracks at {s['first_crack_time_h']:.1f} h ({s['broken_bonds']} bonds)"
+             if s["cracked"] else "no crack")
+    rule = "passes" if s["rule_20C_passed"] else "fails"
+    print(f"peak cracking index {peak['value']:.3g} at {peak['time_h']:.1f} h; {crack}; "
+          f"max centre-surface difference {s['max_temperature_difference_C']:.1f} C "
+          f"(20 C rule {rule})")
+    stem = Path(output).with_suffix("")
+    for path in plots.save_all(result, stem):
+        print(f"figure: {path}")
 
 
 def main(argv=None) -> int:
@@ -114,6 +138,8 @@ def main(argv=None) -> int:
             return validation_cli.main(args)
         if args.command == "bench":
             return bench_cli.main(args)
+        if args.command == "batch":
+            return site_cli.main(args)
         if args.command in plugins:
             return plugins[args.command].main(args.rest)
         _parser(plugins).print_help()
