@@ -215,5 +215,4 @@ def _rule_value(difference, low, high, evaluations) -> float | None:
     return 0.5 * (low + high)
 
 
-__all__ = ["Design", "Placement", "design_function", "mix_params", "placement",
-           "laws"]
+__all__ = ["Design", "Placement", "design_function", "mix_params", "placement"]

@@ -101,7 +101,7 @@ def check(p: dict) -> None:
     for name, value in p.items():
         try:
             values[name] = float(np.asarray(value))
-        except (TypeError, ValueError, Exception):  # a tracer: nothing to check
+        except TypeError:  # a tracer (TracerArrayConversionError): nothing to check
             continue
     for name, value in values.items():
         if not math.isfinite(value):
