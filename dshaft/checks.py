@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import difflib
+import tomllib
+from pathlib import Path
 
 import numpy as np
 
@@ -89,3 +91,16 @@ def scalars(**values) -> None:
             ok = False
         if not ok:
             raise InputError(f"{name}={value!r} must be one finite number")
+
+
+def read_toml(path, where: str) -> dict:
+    """The parsed TOML file at ``path``; ``where`` names it in the errors (``"site
+    file 'a.toml'"``): a missing file or one that is not TOML raises
+    ``InputError``."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{where} does not exist")
+    try:
+        return tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{where} is not valid TOML ({exc})") from None

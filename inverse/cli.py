@@ -37,7 +37,6 @@ import dataclasses
 import importlib.util
 import json
 import sys
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -323,12 +322,7 @@ def read_mix_file(path) -> tuple:
     range, raises ``InputError`` naming the file, the table and the key."""
     path = Path(path)
     where = f"--mix {str(path)!r}"
-    if not path.is_file():
-        raise InputError(f"invert: {where} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"invert: {where} is not valid TOML ({exc})") from None
+    data = checks.read_toml(path, f"invert: {where}")
     checks.unknown_keys(f"{where} (tables)", data, MIX_TABLES)
     built = {}
     for name, cls in (("mix", thermal.Mix), ("soil", thermal.Soil)):

@@ -13,8 +13,6 @@ receivers = { velocity = [8] }
 from __future__ import annotations
 
 import inspect
-import tomllib
-from pathlib import Path
 
 from dshaft import checks, scenes
 from dshaft.errors import InputError
@@ -28,13 +26,7 @@ RUN_KEYS = ("duration", "n_steps", "dt", "receivers", "sample_every", "energy", 
 
 def read_scene_file(path):
     """(scene, run kwargs) from a TOML file with [scene] builder = ... and [run]."""
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"scene file {str(path)!r} does not exist")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{str(path)!r} is not valid TOML: {exc}") from None
+    doc = checks.read_toml(path, f"scene file {str(path)!r}")
     return scene_from_dict(doc, where=str(path))
 
 

@@ -10,7 +10,6 @@ stress scene when that lands.
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import dshaft
@@ -26,10 +25,7 @@ HOUR = 3600.0
 
 
 def _builder(path) -> str:
-    try:
-        doc = tomllib.loads(Path(path).read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"scene file {str(path)!r} is not valid TOML ({exc})") from None
+    doc = checks.read_toml(path, f"scene file {str(path)!r}")
     builder = doc.get("scene", {}).get("builder") if isinstance(doc.get("scene"),
                                                                  dict) else None
     if builder not in BUILDERS:

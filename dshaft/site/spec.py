@@ -35,7 +35,6 @@ import dataclasses
 import hashlib
 import json
 import re
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -112,12 +111,7 @@ def read_site(path, kinds_by_name: dict | None = None) -> Site:
     """The ``Site`` of a TOML site file (module docstring). ``kinds_by_name``:
     the job kinds it may name (default ``dshaft.site.registry.kinds()``)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"site file {str(path)!r} does not exist")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: is not valid TOML ({exc})") from None
+    doc = checks.read_toml(path, f"site file {str(path)!r}")
     reader = _Reader(path, kinds() if kinds_by_name is None else kinds_by_name)
     return reader.site(doc)
 
