@@ -39,7 +39,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from dshaft import checks
-from dshaft.coupling import laws
 from dshaft.coupling.curing import CuringConfig
 from dshaft.coupling.run import curing_history
 from dshaft.errors import InputError
@@ -81,12 +80,6 @@ def design_function(scene, duration: float, sample_every: float = 7200.0,
         raise InputError("design_function needs a dshaft.scenes.curing_shaft scene")
     checks.positive("duration", duration, "s")
     n = max(1, int(round(duration / sample_every)))
-    if dt is None:
-        from dshaft.coupling.run import Coupled, split_params
-        from dshaft._util import working_dtype
-
-        dt = Coupled(scene.config, split_params(scene.config, scene.params)[0], None,
-                     sample_every, working_dtype(dtype)).dt
     history = curing_history(scene, n, sample_every, dt, dtype)
     mix = scene.config.mix or Mix()
     base = dict(zip(TEMPERATURES, scene.config.temperatures))

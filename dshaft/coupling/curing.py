@@ -305,7 +305,7 @@ def mechanics_step(config: CuringConfig, p: dict, carry: Carry, temperature, alp
     debond = interface_strength(config, p, a_new)
 
     def breaks(t, broken):
-        index, direction = cracking_index(config, p, t, broken, a_new, ~set_now)
+        index, direction, _ = cracking_index(config, p, t, broken, a_new, ~set_now)
         return crossing_bonds(config, t, broken, index, direction) | (
             set_now & (t >= debond) & ~broken)
 
@@ -313,11 +313,11 @@ def mechanics_step(config: CuringConfig, p: dict, carry: Carry, temperature, alp
                             k_mid, deps, breaks, config.rounds, tol, max_iterations,
                             carry.step)
     t = jnp.where(set_now, inc.tension, 0.0)
-    index, _ = cracking_index(config, p, t, inc.broken, a_new, ~set_now)
+    index, _, sigma = cracking_index(config, p, t, inc.broken, a_new, ~set_now)
     newly = inc.broken & ~carry.broken
     obs = {"index": index, "newly_broken": newly, "iterations": inc.iterations,
            "residual": inc.residual,
-           "stress": {g: region_stress(config, t, inc.broken | ~set_now, nodes)
+           "stress": {g: region_stress(config, sigma, nodes)
                       for g, nodes in zip(GROUPS, config.groups)},
            "group_index": {g: jnp.max(index[nodes]) if len(nodes) else jnp.zeros(())
                            for g, nodes in zip(GROUPS, config.groups)}}
@@ -403,7 +403,8 @@ def node_stress(config: CuringConfig, tension, broken, unset=None, field=None):
 
 def cracking_index(config: CuringConfig, p: dict, tension, broken, alpha_b,
                    unset=None):
-    """(index (N,), principal direction (N, 3)): the largest principal stress of each
+    """(index (N,), principal direction (N, 3), node stress (N, 3, 3) Pa): the
+    largest principal stress of each
     concrete node's patch (``node_stress``) over the tensile strength at the
     patch's mean degree of hydration ``alpha_b`` (B,) (0 where that strength is 0,
     before set, and at soil nodes): stress and strength of the same bonds, so that
@@ -418,7 +419,7 @@ def cracking_index(config: CuringConfig, p: dict, tension, broken, alpha_b,
     top = values[:, -1]
     ok = jnp.asarray(config.concrete) & (strength > 0)
     index = jnp.where(ok, jnp.maximum(top, 0.0) / jnp.where(ok, strength, 1.0), 0.0)
-    return index, vectors[:, :, -1]
+    return index, vectors[:, :, -1], sigma
 
 
 def crossing_bonds(config: CuringConfig, tension, broken, index, direction):
@@ -436,12 +437,13 @@ def crossing_bonds(config: CuringConfig, tension, broken, index, direction):
             & (at(frame.bond_i) | at(frame.bond_j)))
 
 
-def region_stress(config: CuringConfig, tension, broken, nodes):
-    """(radial, hoop, axial) mean stress, Pa, of a region's nodes (``node_stress``,
-    each node's tensor turned to its own cylindrical axes)."""
+def region_stress(config: CuringConfig, sigma, nodes):
+    """(radial, hoop, axial) mean stress, Pa, of a region's nodes from the node
+    stresses ``sigma`` (N, 3, 3) (``node_stress``), each node's tensor turned to its
+    own cylindrical axes."""
     if not len(nodes):
-        return jnp.zeros(3, tension.dtype)
-    sig = node_stress(config, tension, broken)[nodes]
+        return jnp.zeros(3, sigma.dtype)
+    sig = sigma[nodes]
     pos = config.position[nodes]
     r = np.hypot(pos[:, 0], pos[:, 1])
     safe = np.where(r > 0, r, 1.0)

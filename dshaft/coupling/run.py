@@ -148,13 +148,12 @@ def run_curing(scene, duration=None, n_steps=None, dt=None, sample_every=3600.0,
     return result
 
 
-def curing_history(scene, n_intervals: int, sample_every: float, dt: float, dtype=None,
+def curing_history(scene, n_intervals: int, sample_every: float, dt=None, dtype=None,
                    tol: float = 1e-10, max_iterations: int = CG_MAX_ITERATIONS):
-    """``fn(params, state) -> (node index (n, N), broken (B,))``: the coupled run of
-    ``n_intervals`` intervals as one traced ``lax.scan`` (for ``jax.grad``; ``dt``
-    must be given, the heat step cannot be chosen from traced params)."""
-    if dt is None:
-        raise InputError("curing_history needs dt (s): the heat network's step")
+    """``fn(params, state) -> (node index (n, N), broken (B,), max difference (n,))``:
+    the coupled run of ``n_intervals`` intervals as one traced ``lax.scan`` (for
+    ``jax.grad``). ``dt``: the heat step, fixed for the traced run (None: from the
+    scene's own params, as ``run_curing`` chooses it)."""
     config = scene.config
     dtype = working_dtype(dtype)
     coupled = Coupled(config, split_params(config, scene.params)[0], dt, sample_every,
